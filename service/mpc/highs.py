@@ -1,0 +1,140 @@
+"""The HiGHS adapter: the only module that talks to highspy.
+
+One :class:`HighsModel` holds one ``Highs`` object loaded once with ``passModel``. It solves the MILP,
+or the LP with the integers fixed (integer columns switched to continuous with fixed bounds, so HiGHS
+takes the simplex path). Fixing other integers on the same object re-solves warm from the last basis.
+"""
+
+from __future__ import annotations
+
+import time
+
+import highspy
+import numpy as np
+
+from service.errors import StateError
+from service.mpc.problem import HISTORY, Problem
+from service.mpc.results import LineSchedule, MpcResult, Status
+from service.mpc.state import Integers
+
+_HS = highspy.HighsModelStatus
+_STATUS = {
+    _HS.kOptimal: Status.OPTIMAL,
+    _HS.kInfeasible: Status.INFEASIBLE,
+    _HS.kUnboundedOrInfeasible: Status.INFEASIBLE,
+    _HS.kUnbounded: Status.UNBOUNDED,
+    _HS.kTimeLimit: Status.TIME_LIMIT,
+    _HS.kInterrupt: Status.TIME_LIMIT,
+    _HS.kHighsInterrupt: Status.TIME_LIMIT,
+}
+
+
+class HighsModel:
+    """A loaded problem on one ``Highs`` object (not thread-safe: one object per worker thread)."""
+
+    def __init__(self, problem: Problem, threads: int = 1):
+        self.problem = problem
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("threads", int(threads))
+        ncol = len(problem.cost)
+        integrality = np.zeros(ncol, dtype=np.int32)
+        integrality[problem.integer] = 1  # kInteger
+        status = h.passModel(
+            ncol, len(problem.row_lower), problem.nnz, int(highspy.MatrixFormat.kColwise),
+            int(highspy.ObjSense.kMinimize), float(problem.offset),
+            problem.cost, problem.col_lower, problem.col_upper, problem.row_lower, problem.row_upper,
+            problem.a_start[:-1].astype(np.int32), problem.a_index.astype(np.int32), problem.a_value, integrality)
+        if status != highspy.HighsStatus.kOk:
+            raise RuntimeError(f"HiGHS refused the model: {status}")
+        self.highs = h
+        self.mode = "milp"
+
+    # ------------------------------------------------------------------------------------------ solves
+
+    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3) -> MpcResult:
+        if self.mode != "milp":
+            raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
+        h = self.highs
+        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
+        return self._run(milp=True)
+
+    def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
+        """Solve the LP with ``integers`` fixed; a second call re-solves warm from the previous basis."""
+        idx, val = self._integer_values(integers)
+        h = self.highs
+        if self.mode == "milp":
+            h.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
+            self.mode = "lp"
+        h.changeColsBounds(len(idx), idx, val, val)
+        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        return self._run(milp=False, integers=integers)
+
+    def set_basis(self, basis) -> None:
+        """Start the next LP solve from a basis of an earlier model with the same layout."""
+        self.highs.setBasis(basis)
+
+    def basis(self):
+        return self.highs.getBasis()
+
+    # ---------------------------------------------------------------------------------------- helpers
+
+    def _integer_values(self, integers: Integers) -> tuple[np.ndarray, np.ndarray]:
+        idx, val = [], []
+        for m, lay in enumerate(self.problem.layout):
+            u = np.asarray(integers.units[m])
+            o = np.asarray(integers.order[m])
+            if u.shape != lay.units.shape or o.shape != lay.order.shape:
+                raise StateError(f"integers of line {m}: shapes {u.shape}, {o.shape}; expected "
+                                 f"{lay.units.shape} (units) and {lay.order.shape} (order)")
+            idx += [lay.units, lay.order.ravel()]
+            val += [u.astype(float), o.ravel().astype(float)]
+        return np.concatenate(idx).astype(np.int32), np.concatenate(val)
+
+    def _run(self, milp: bool, integers: Integers | None = None) -> MpcResult:
+        h = self.highs
+        t0 = time.perf_counter()
+        h.run()
+        elapsed = time.perf_counter() - t0
+        info = h.getInfo()
+        status = _STATUS.get(h.getModelStatus(), Status.ERROR)
+        has_solution = info.primal_solution_status == 2  # kSolutionStatusFeasible
+        if status == Status.TIME_LIMIT and not has_solution:
+            status = Status.TIME_LIMIT_NO_SOLUTION
+        iterations = int(info.simplex_iteration_count)
+        gap = float(info.mip_gap) if milp else None
+        nodes = int(info.mip_node_count) if milp else None
+        if not status.feasible:
+            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
+        x = np.asarray(h.getSolution().col_value)
+        lines, ints = self._extract(x, integers)
+        return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes)
+
+    def _extract(self, x: np.ndarray, integers: Integers | None):
+        p = self.problem
+        lines, units_all, order_all = [], [], []
+        for lay in p.layout:
+            u = np.rint(x[lay.units]).astype(int)
+            o = np.rint(x[lay.order]).astype(int)
+            units_all.append(u)
+            order_all.append(o)
+            full_units = np.where(lay.comp_col >= 0, np.concatenate([[0], u])[lay.comp_col + 1], lay.comp_const)
+            B = {k: x[v] for k, v in lay.blocks.items()}
+            lines.append(LineSchedule(
+                first=lay.first,
+                departure=B["d"] + p.t_ref,
+                arrival=B["a"] + p.t_ref,
+                running=B["r"],
+                units=full_units.astype(int),
+                waiting=B["n"],
+                before=B["nb"],
+                boarded=B["dep"],
+                arrived=B["arr"],
+                transferred=B["tr"],
+            ))
+        ints = integers if integers is not None else Integers(tuple(units_all), tuple(order_all))
+        return tuple(lines), ints
+
+
+__all__ = ["HighsModel", "HISTORY"]

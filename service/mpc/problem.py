@@ -1,0 +1,322 @@
+"""The MPC problem of one state as arrays: cost, bounds and a sparse CSC matrix (MODEL.md B, D).
+
+Pure numpy: no solver here. Every constraint family is one vectorised block over ``(platform, service)``
+index arrays. Times are re-referenced to ``t_ref`` (platform 0's scheduled departure of local service 0),
+so the per-row big-M constants stay a few hundred seconds (MODEL.md H.5).
+
+Columns per line, each block ``[P, N]`` over platform ``p`` and local service ``k``: ``d`` departure,
+``a`` arrival, ``r`` running time, ``n`` waiting at the scheduled time, ``nb`` waiting just before the
+departure, ``dep`` boarded, ``arr`` arriving on board, ``tr`` transferring in. Integers per line and free
+service ``f = k - 2``: ``units[f]`` (origin composition) and ``order[f, c]`` (return of candidate ``c``);
+``z[f, c]`` linearises ``order * units`` where the returning run's composition is itself a decision.
+History services ``k = 0, 1`` are columns fixed to their measured values (MODEL.md I.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from service.mpc.state import HISTORY, MpcState
+from service.network.case import Line, Network
+
+EPS = 1e-3  # s, margin for strict time inequalities
+INF = np.inf
+BLOCKS = ("d", "a", "r", "n", "nb", "dep", "arr", "tr")
+
+
+@dataclass(frozen=True)
+class LineLayout:
+    """Column indices of one line. ``blocks[name]`` is ``[P, N]``; ``units`` ``[K]``; ``order`` ``[K, C]``."""
+
+    blocks: dict[str, np.ndarray]
+    units: np.ndarray
+    order: np.ndarray
+    first: np.ndarray  # [P] global service of local 0 at each platform
+    comp_col: np.ndarray  # [P, N] index f of the units column giving the run's composition, or -1
+    comp_const: np.ndarray  # [P, N] the known composition where comp_col == -1
+    return_index: np.ndarray  # [K, C] local service at platform P-1 of each return candidate
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A MILP ``min c.x + offset`` s.t. ``row_lower <= A x <= row_upper``, ``col_lower <= x <= col_upper``."""
+
+    cost: np.ndarray
+    offset: float
+    col_lower: np.ndarray
+    col_upper: np.ndarray
+    row_lower: np.ndarray
+    row_upper: np.ndarray
+    a_start: np.ndarray  # CSC
+    a_index: np.ndarray
+    a_value: np.ndarray
+    integer: np.ndarray  # indices of integer columns
+    layout: tuple[LineLayout, ...]
+    t_ref: float
+    horizon: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.row_lower), len(self.cost)
+
+    @property
+    def nnz(self) -> int:
+        return len(self.a_value)
+
+
+@dataclass
+class _Builder:
+    """Accumulates columns and row blocks as flat arrays; turned into CSC once at the end."""
+
+    ncol: int = 0
+    lower: list = field(default_factory=list)
+    upper: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+    cols: list = field(default_factory=list)
+    vals: list = field(default_factory=list)
+    rlo: list = field(default_factory=list)
+    rhi: list = field(default_factory=list)
+    nrow: int = 0
+
+    def columns(self, shape, lower, upper) -> np.ndarray:
+        n = int(np.prod(shape))
+        idx = np.arange(self.ncol, self.ncol + n).reshape(shape)
+        self.ncol += n
+        self.lower.append(np.broadcast_to(np.asarray(lower, float), shape).ravel())
+        self.upper.append(np.broadcast_to(np.asarray(upper, float), shape).ravel())
+        return idx
+
+    def block(self, terms, lo, hi) -> None:
+        """Rows ``lo <= sum_t coef_t * x[col_t] <= hi``; every array has one entry per row."""
+        lo = np.asarray(lo, float).ravel()
+        hi = np.asarray(hi, float)
+        hi = np.full(lo.size, float(hi)) if hi.ndim == 0 else hi.ravel()
+        R = lo.size
+        if R == 0:
+            return
+        rows = np.arange(self.nrow, self.nrow + R)
+        for col, coef in terms:
+            col = np.asarray(col).ravel()
+            coef = np.asarray(coef, float)
+            self.rows.append(rows)
+            self.cols.append(col)
+            self.vals.append(np.full(col.size, float(coef)) if coef.ndim == 0 else coef.ravel())
+        self.rlo.append(lo)
+        self.rhi.append(hi)
+        self.nrow += R
+
+    def csc(self):
+        r, c, v = (np.concatenate(x) for x in (self.rows, self.cols, self.vals))
+        order = np.lexsort((r, c))
+        r, c, v = r[order], c[order], v[order]
+        # Sum repeated (row, col) entries (e.g. a unit dispatched and returned within one inventory row).
+        new = np.ones(r.size, bool)
+        new[1:] = (r[1:] != r[:-1]) | (c[1:] != c[:-1])
+        starts = np.flatnonzero(new)
+        r, c, v = r[starts], c[starts], np.add.reduceat(v, starts)
+        keep = v != 0
+        r, c, v = r[keep], c[keep], v[keep]
+        start = np.zeros(self.ncol + 1, dtype=np.int64)
+        np.cumsum(np.bincount(c, minlength=self.ncol), out=start[1:])
+        return start, r.astype(np.int32), v
+
+
+def compositions(line: Line, units_hist: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each window service's composition comes from: ``(comp_col[P, N], comp_const[P, N])``.
+
+    A run keeps its origin composition along the line (presolve 3). Its origin is local service
+    ``o = k - window_shift[p]`` at platform 0: a decision ``units[o - 2]`` if ``o >= 2``, otherwise a run
+    already under way whose composition is read from the history of a platform where it is history.
+    """
+    shift = line.window_shift
+    k = np.arange(N)[None, :]
+    origin = k - shift[:, None]
+    comp_col = np.where(origin >= HISTORY, origin - HISTORY, -1)
+    # Largest platform p' where the run is history: o + shift[p'] <= 1.
+    p_hist = np.searchsorted(shift, HISTORY - 1 - origin, side="right") - 1
+    h = np.clip(origin + shift[np.clip(p_hist, 0, None)], 0, HISTORY - 1)
+    known = units_hist[np.clip(p_hist, 0, None), h]
+    return comp_col, np.where(comp_col < 0, known, 0).astype(int)
+
+
+def build_problem(network: Network, state: MpcState) -> Problem:
+    """Assemble the joint MILP of all lines for ``state`` (the state is assumed validated)."""
+    ops, tt, w = network.operations, network.timetable, network.cost
+    N, K = state.horizon, state.horizon - HISTORY
+    T = tt.interval
+    t_ref = tt.first_departure + T * state.s0
+    b = _Builder()
+    cost_terms: list[tuple[np.ndarray, np.ndarray]] = []
+    offset = 0.0
+    layouts: list[LineLayout] = []
+    ctx = []
+    rho_arr = lambda ls: np.asarray(ls.rates, float)  # noqa: E731
+    k_all = np.arange(N)
+    free = k_all >= HISTORY
+    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
+        P = ln.platforms
+        first = network.window_start(m, state.s0)
+        dpre = tt.first_departure + T * (first[:, None] + k_all[None, :]) + ln.offset[:, None] - t_ref  # [P, N]
+        dpre_next = dpre + T
+        hist = lambda a: np.where(free[None, :], np.nan, np.pad(np.asarray(a, float), ((0, 0), (0, N - HISTORY))))  # noqa: E731
+
+        def bounds(lo, hi, history_value):
+            hv = hist(history_value)
+            return np.where(np.isnan(hv), lo, hv), np.where(np.isnan(hv), hi, hv)
+
+        d_hi = dpre_next - EPS
+        d_hi[:, N - 1] = np.minimum(d_hi[:, N - 1], ls.planned_arrival[:, 0] - t_ref - ops.headway_min)
+        cols = {}
+        cols["d"] = b.columns((P, N), *bounds(dpre, d_hi, ls.departure - t_ref))
+        cols["a"] = b.columns((P, N), *bounds(-INF, INF, ls.arrival - t_ref))
+        rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
+        rmax = np.broadcast_to(ln.running_max[:, None], (P, N))
+        cols["r"] = b.columns((P, N), *bounds(rmin, rmax, ls.running))
+        n_lo = np.where(k_all[None, :] <= HISTORY, -INF, 0.0) * np.ones((P, 1))
+        n_val = np.full((P, HISTORY), np.nan)
+        n_val[:, 0] = ls.waiting
+        n_lo, n_hi = np.where(np.isnan(hist(n_val)), n_lo, hist(n_val)), np.where(np.isnan(hist(n_val)), INF, hist(n_val))
+        cols["n"] = b.columns((P, N), n_lo, n_hi)
+        cols["nb"] = b.columns((P, N), *bounds(-INF, INF, np.zeros((P, HISTORY))))
+        open_except = lambda p: np.where(np.arange(P)[:, None] == p, 0.0, INF)  # noqa: E731
+        cols["dep"] = b.columns((P, N), *bounds(0.0, open_except(P - 1), ls.boarded))  # nobody boards into the depot
+        cols["arr"] = b.columns((P, N), *bounds(0.0, open_except(0), ls.arrived))  # trains come empty from the depot
+        links = [t for t in network.transfers if t.line == m]
+        tr_open = np.zeros((P, 1))
+        tr_open[[t.platform for t in links]] = 1.0
+        cols["tr"] = b.columns((P, N), *bounds(0.0, np.where(tr_open > 0, INF, 0.0), ls.transferred))
+        units = b.columns((K,), ops.units_min, ops.units_max)
+        C = len(ln.return_lag)
+        order = b.columns((K, C), 0.0, 1.0)
+        comp_col, comp_const = compositions(ln, np.asarray(ls.units), N)
+        ret = (k_all[HISTORY:, None] - np.asarray(ln.return_lag)[None, :] + ln.window_shift[P - 1])  # [K, C]
+        layouts.append(LineLayout(cols, units, order, first, comp_col, comp_const, ret))
+        ctx.append((dpre, rho_arr(ls), links))
+    lo_flat, hi_flat = np.concatenate(b.lower), np.concatenate(b.upper)
+    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
+        P = ln.platforms
+        lay = layouts[m]
+        dpre, rho, links = ctx[m]
+        cols, units, order, comp_col, comp_const, ret = lay.blocks, lay.units, lay.order, lay.comp_col, lay.comp_const, lay.return_index
+        C = len(ln.return_lag)
+        d, a, r, n, nb, dep, arr, tr = (cols[x] for x in BLOCKS)
+        F = (slice(None), slice(HISTORY, None))  # free services on every platform
+
+        # Dwell d - a >= tau_min and headway a(k+1) - d(k) >= h_min.
+        b.block([(d[F], 1), (a[F], -1)], np.full(P * K, ops.dwell_min), INF)
+        b.block([(a[:, HISTORY:], 1), (d[:, HISTORY - 1 : -1], -1)], np.full(P * K, ops.headway_min), INF)
+        # Arrival propagation: a_p(k) = d_{p-1}(k - delta_p) + r_{p-1}(k - delta_p), and terminal coupling
+        # of runs that leave the window downstream: d_{p-1} + r_{p-1} = planned arrival at p.
+        pp, kk = np.nonzero(np.ones((P - 1, K), bool))
+        pp, kk = pp + 1, kk + HISTORY
+        up = kk - ln.delta[pp]
+        b.block([(a[pp, kk], 1), (d[pp - 1, up], -1), (r[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
+        cp = np.repeat(np.arange(1, P), ln.delta[1:])
+        ck = N + (np.arange(cp.size) - np.repeat(np.cumsum(ln.delta[1:]) - ln.delta[1:], ln.delta[1:]))
+        plan = ls.planned_arrival[cp, ck - N] - t_ref
+        b.block([(d[cp - 1, ck - ln.delta[cp]], 1), (r[cp - 1, ck - ln.delta[cp]], 1)], plan, plan)
+        # Passengers: accumulation n(k+1) = n(k) + rho(k+1) T + tr(k) - dep(k), k = 0..N-2.
+        inflow = rho[:, 1:N] * T
+        b.block([(n[:, 1:], 1), (n[:, :-1], -1), (dep[:, :-1], 1), (tr[:, :-1], -1)], inflow, inflow)
+        # Waiting just before departure: nb = n + rho(k+1) (d - d_pre) + tr.
+        rk = rho[:, HISTORY + 1 : N + 1]
+        rhs = -rk * dpre[F]
+        b.block([(nb[F], 1), (n[F], -1), (d[F], -rk), (tr[F], -1)], rhs, rhs)
+        # Boarding: dep <= nb and dep <= C_max * units of the run (constant or the origin decision).
+        b.block([(dep[F], 1), (nb[F], -1)], np.full(P * K, -INF), 0.0)
+        cc, kc = comp_col[F], comp_const[F]
+        var = cc >= 0
+        dcap = dep[F][: P - 1]
+        var_ = var[: P - 1]
+        b.block([(dcap[var_], 1), (units[cc[: P - 1][var_]], -ops.unit_capacity)], np.full(var_.sum(), -INF), 0.0)
+        b.block([(dcap[~var_], 1)], np.full((~var_).sum(), -INF), ops.unit_capacity * kc[: P - 1][~var_])
+        # Section flow: arr_p(k) = dep_{p-1}(k - delta_p).
+        b.block([(arr[pp, kk], 1), (dep[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
+        # Transfers: tr_p(k) = theta * sum of arrivals at the source platforms, window_lag services earlier.
+        for p in sorted({t.platform for t in links}):
+            src = [t for t in links if t.platform == p]
+            kf = np.arange(HISTORY, N)
+            terms = [(tr[p, kf], 1)]
+            for t in src:
+                terms.append((layouts[t.src_line].blocks["arr"][t.src_platform, kf + t.window_lag],
+                              -ops.transfer_ratio))
+            b.block(terms, np.zeros(K), 0.0)
+
+        # Cost over the free services: w1 T (w3 n + nb - dep) + w2 E_p units.
+        cost_terms += [(n[F], w.w1 * w.w3 * T), (nb[F], w.w1 * T), (dep[F], -w.w1 * T)]
+        e = np.broadcast_to(ln.energy[:, None], cc.shape) * w.w2
+        cost_terms.append((units[cc[var]], e[var]))
+        offset += float((e[~var] * kc[~var]).sum())
+
+        # Rolling stock: depot return indicators (big-M), FIFO order, inventory.
+        dP = d[P - 1]
+        fK = np.repeat(np.arange(K), C)
+        i_ret = ret.ravel()
+        dcol0 = d[0, fK + HISTORY]
+        dPcol = dP[i_ret]
+        M1 = hi_flat[dPcol] - lo_flat[dcol0] + ops.t_roll
+        M2 = hi_flat[dcol0] - lo_flat[dPcol] - ops.t_roll + EPS
+        oc = order.ravel()
+        b.block([(dPcol, 1), (dcol0, -1), (oc, M1)], np.full(oc.size, -INF), M1 - ops.t_roll)
+        b.block([(dPcol, 1), (dcol0, -1), (oc, M2)], np.full(oc.size, EPS - ops.t_roll), INF)
+        if C > 1:
+            b.block([(order[:, 1:], 1), (order[:, :-1], -1)], np.full(K * (C - 1), -INF), 0.0)
+        lags = list(ln.return_lag)
+        for c, lag in enumerate(lags):
+            if lag - 1 in lags:  # candidate c at f was candidate c' at f - 1 (same returning run)
+                c2 = lags.index(lag - 1)
+                b.block([(order[:-1, c2], 1), (order[1:, c], -1)], np.full(K - 1, -INF), 0.0)
+        # Inventory: sum_{f' <= f} units[f'] - returned(f) <= D, returned = certain runs + sum_c order * units.
+        ff, gg = np.tril_indices(K)
+        terms_r, terms_c, terms_v = [ff], [units[gg]], [np.ones(ff.size)]
+        rhs = np.full(K, float(ls.depot))
+        # Runs certainly back: local services 0 .. ret[f, 0] - 1 at P-1.
+        rf, ri = np.nonzero(np.arange(N)[None, :] < ret[:, :1])
+        rc, rk2 = comp_col[P - 1, ri], comp_const[P - 1, ri]
+        terms_r.append(rf[rc >= 0]), terms_c.append(units[rc[rc >= 0]]), terms_v.append(-np.ones((rc >= 0).sum()))
+        np.add.at(rhs, rf[rc < 0], rk2[rc < 0])
+        # Candidates: order * units, linearised with z where the returning run's units are a decision.
+        gc, gk = comp_col[P - 1, i_ret], comp_const[P - 1, i_ret]
+        kn = gc < 0
+        terms_r.append(fK[kn]), terms_c.append(oc[kn]), terms_v.append(-gk[kn].astype(float))
+        if (~kn).any():
+            z = b.columns(((~kn).sum(),), 0.0, ops.units_max)
+            xi, lu = oc[~kn], units[gc[~kn]]
+            L, U = ops.units_min, ops.units_max
+            nz = z.size
+            b.block([(z, 1), (xi, -U)], np.full(nz, -INF), 0.0)
+            b.block([(z, 1), (xi, -L)], np.zeros(nz), INF)
+            b.block([(z, 1), (lu, -1), (xi, -L)], np.full(nz, -INF), -L)
+            b.block([(z, 1), (lu, -1), (xi, -U)], np.full(nz, -U), INF)
+            terms_r.append(fK[~kn]), terms_c.append(z), terms_v.append(-np.ones(nz))
+        row0 = b.nrow
+        b.rows += [row0 + x for x in terms_r]
+        b.cols += terms_c
+        b.vals += terms_v
+        b.rlo.append(np.full(K, -INF))
+        b.rhi.append(rhs)
+        b.nrow += K
+
+    col_lower, col_upper = np.concatenate(b.lower), np.concatenate(b.upper)
+    cost = np.zeros(b.ncol)
+    for col, coef in cost_terms:
+        np.add.at(cost, np.asarray(col).ravel(), np.broadcast_to(coef, np.shape(col)).ravel())
+    start, index, value = b.csc()
+    integer = np.concatenate([np.concatenate([lay.units, lay.order.ravel()]) for lay in layouts])
+    return Problem(
+        cost=cost,
+        offset=offset,
+        col_lower=col_lower,
+        col_upper=col_upper,
+        row_lower=np.concatenate(b.rlo),
+        row_upper=np.concatenate(b.rhi),
+        a_start=start,
+        a_index=index,
+        a_value=value,
+        integer=integer,
+        layout=tuple(layouts),
+        t_ref=t_ref,
+        horizon=N,
+    )

@@ -1,0 +1,43 @@
+"""Entry points of the MPC core: the MILP, the fixed-integer LP, and a warm LP session per state."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from service.mpc.highs import HighsModel
+from service.mpc.problem import Problem, build_problem
+from service.mpc.results import MpcResult
+from service.mpc.state import Integers, MpcState, validate_state
+from service.network.case import Network
+
+
+def _build(network: Network, state: MpcState) -> tuple[Problem, float]:
+    validate_state(network, state)
+    t0 = time.perf_counter()
+    problem = build_problem(network, state)
+    return problem, time.perf_counter() - t0
+
+
+def solve_milp(network: Network, state: MpcState, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
+               threads: int = 1) -> MpcResult:
+    """Solve the MILP of ``state``; an infeasible state is a result with status ``infeasible``."""
+    problem, build = _build(network, state)
+    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap)
+    return replace(res, build_time=build)
+
+
+def solve_lp(network: Network, state: MpcState, integers: Integers, time_limit: float = 240.0) -> MpcResult:
+    """Solve the LP of ``state`` with ``integers`` fixed (a cold solve)."""
+    return LpSession(network, state).solve(integers, time_limit)
+
+
+class LpSession:
+    """One state's LP on one ``Highs`` object: the first solve is cold, later ones warm from the last basis."""
+
+    def __init__(self, network: Network, state: MpcState, threads: int = 1):
+        self.problem, self.build_time = _build(network, state)
+        self.model = HighsModel(self.problem, threads)
+
+    def solve(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
+        return replace(self.model.solve_fixed(integers, time_limit), build_time=self.build_time)

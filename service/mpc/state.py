@@ -1,0 +1,108 @@
+"""The controller's state and decisions: frozen dataclasses of numpy arrays with named axes.
+
+Window indices: at platform ``p`` local service ``k`` is global service ``s_p + k`` with
+``s_p = s0 - window_shift[p]`` (see :meth:`Network.window_start`). Local ``k = 0, 1`` are fixed history
+(already applied); ``k = 2 .. N-1`` are free. Times are seconds from the case's time origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.errors import StateError
+from service.network.case import Network
+
+HISTORY = 2
+
+
+@dataclass(frozen=True)
+class LineState:
+    """One line at a window start. Axes ``[p, h]`` with ``h`` = local history service 0, 1."""
+
+    departure: np.ndarray  # [P, 2] s, realised departures of the history services
+    arrival: np.ndarray  # [P, 2] s
+    running: np.ndarray  # [P, 2] s, running time to p+1 (0 at P-1)
+    units: np.ndarray  # [P, 2] int, composition of the history services (the run's units)
+    boarded: np.ndarray  # [P, 2] pax, n_depart of the history services
+    arrived: np.ndarray  # [P, 2] pax, n_arrive (on board from p-1)
+    transferred: np.ndarray  # [P, 2] pax, n_trans
+    waiting: np.ndarray  # [P] pax, n_p(0): waiting at the scheduled departure of local service 0
+    planned_arrival: np.ndarray  # [P, 2] s, planned arrivals of local services N, N+1 (terminal coupling)
+    depot: int  # units available to the window: in the depot or due back from window runs at P-1
+    rates: np.ndarray  # [P, N+1] pax/s, forecast rho_p(k) for k = 0..N
+
+
+@dataclass(frozen=True)
+class MpcState:
+    """The whole network at one control step: common window start ``s0`` and one :class:`LineState` per line."""
+
+    s0: int
+    horizon: int
+    lines: tuple[LineState, ...]
+
+
+@dataclass(frozen=True)
+class Integers:
+    """The discrete decisions of the free services ``k = 2..N-1`` (axis ``f = k - 2``), one entry per line.
+
+    ``units[line][f]`` is the origin composition in ``units_min..units_max``; ``order[line][f, c]`` is the
+    train-order binary of return candidate ``c`` (earliest run first), a non-increasing 0/1 row.
+    """
+
+    units: tuple[np.ndarray, ...]
+    order: tuple[np.ndarray, ...]
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the plant applies at one step: local service 2 on every platform of every line."""
+
+    departure: tuple[np.ndarray, ...]  # [P] s
+    arrival: tuple[np.ndarray, ...]  # [P] s (platform 0 only is used: the others follow from upstream)
+    running: tuple[np.ndarray, ...]  # [P] s
+    units: tuple[int, ...]  # composition of the new service leaving platform 0
+
+
+_FIELDS_2 = ("departure", "arrival", "running", "units", "boarded", "arrived", "transferred", "planned_arrival")
+
+
+def validate_state(network: Network, state: MpcState) -> None:
+    """Check shapes, finiteness and signs against the network; raise :class:`StateError` naming the field."""
+    if not isinstance(state.horizon, int) or state.horizon < HISTORY + 2:
+        raise StateError(f"horizon: bad value {state.horizon!r} (expected an integer >= {HISTORY + 2})")
+    if len(state.lines) != len(network.lines):
+        raise StateError(f"lines: {len(state.lines)} given, the network has {len(network.lines)}")
+    N = state.horizon
+    lo_units, hi_units = network.operations.units_min, network.operations.units_max
+    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
+        P = ln.platforms
+        where = f"lines[{m}] ({ln.code})"
+        shapes = {f: (P, 2) for f in _FIELDS_2} | {"waiting": (P,), "rates": (P, N + 1)}
+        for f, shape in shapes.items():
+            a = np.asarray(getattr(ls, f))
+            if a.shape != shape:
+                raise StateError(f"{where}.{f}: shape {a.shape}, expected {shape} (platforms x services)")
+            if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
+                bad = np.argwhere(~np.isfinite(a.astype(float)))[0].tolist()
+                raise StateError(f"{where}.{f}{bad}: not a finite number ({a[tuple(bad)]!r})")
+        for f in ("boarded", "arrived", "transferred", "waiting", "rates", "running"):
+            a = np.asarray(getattr(ls, f))
+            if (a < 0).any():
+                bad = np.argwhere(a < 0)[0].tolist()
+                raise StateError(f"{where}.{f}{bad}: negative value {a[tuple(bad)]!r}")
+        u = np.asarray(ls.units)
+        bad = (u[: P - 1] < lo_units) | (u[: P - 1] > hi_units) | (u != np.round(u))[: P - 1]
+        if bad.any():
+            i = np.argwhere(bad)[0].tolist()
+            raise StateError(f"{where}.units{i}: bad value {u[tuple(i)]!r} (expected an integer in [{lo_units}, {hi_units}])")
+        d = np.asarray(ls.departure)
+        if (np.diff(d, axis=1) <= 0).any():
+            p = int(np.argwhere(np.diff(d, axis=1) <= 0)[0][0])
+            raise StateError(f"{where}.departure[{p}]: history departures {d[p].tolist()} are not increasing")
+        if (np.asarray(ls.arrival) > d + 1e-6).any():
+            p = int(np.argwhere(np.asarray(ls.arrival) > d + 1e-6)[0][0])
+            raise StateError(f"{where}.arrival[{p}]: arrival {np.asarray(ls.arrival)[p].tolist()} after departure {d[p].tolist()}")
+        if not isinstance(ls.depot, (int, np.integer)) or ls.depot < 0:
+            raise StateError(f"{where}.depot: bad value {ls.depot!r} (expected an integer >= 0)")
