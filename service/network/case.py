@@ -139,6 +139,7 @@ class Network:
     cost: Cost
     transfers: tuple[TransferLink, ...]
     demand: dict  # slot_seconds, first_slot
+    episodes: dict  # start_range (lo, hi), end_margin
     source: str  # path of the case file
     digest: str  # sha256 of the case file bytes
 
@@ -271,6 +272,11 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         "slot_seconds": float(_get(d_raw, "slot_seconds", "demand", check=pos, desc="> 0")),
         "first_slot": str(_get(d_raw, "first_slot", "demand", str)),
     }
+    ep_raw = _get(raw, "episodes", "case", dict)
+    episodes = {
+        "start_range": _pair(ep_raw, "start_range", "episodes", int, lambda v: 0 <= v[0] < v[1], "integers 0 <= lo < hi"),
+        "end_margin": int(_get(ep_raw, "end_margin", "episodes", int, nonneg, "an integer >= 0")),
+    }
     for key, hhmm in (("timetable.time_origin", tt.time_origin), ("demand.first_slot", demand["first_slot"])):
         _parse_hhmm(hhmm, key)
 
@@ -288,6 +294,7 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         cost=cost,
         transfers=transfers,
         demand=demand,
+        episodes=episodes,
         source=source,
         digest=digest,
     )

@@ -33,6 +33,9 @@ energy:                    # E = scale * (E_acc + E_cru) per unit and section (M
   c2: 0.00085
   c3: 0.000076
   gradient: 0.1
+episodes:                  # closed-loop episodes (MODEL.md C.5)
+  start_range: [30, 170]     # platform-0 window start drawn uniformly from [lo, hi)
+  end_margin: 50            # an episode stops once s0 + N_p reaches services - end_margin
 demand:
   slot_seconds: 1800       # sectional flows are counts per 30-min slot
   first_slot: "04:00"      # the slot whose start is t = 0

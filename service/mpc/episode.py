@@ -1,0 +1,157 @@
+"""Closed-loop episodes: a plant, a pluggable controller, and the realised cost of every step.
+
+A controller is any callable ``state -> ControlOutcome``; the MILP controller lives here, the learned
+controller of the learning pipeline plugs in the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from service.mpc.cost import nonlinear_cost
+from service.mpc.heuristics import keep_order
+from service.mpc.plant import Plant
+from service.mpc.results import MpcResult, Status
+from service.mpc.solve import LpSession, solve_milp
+from service.mpc.state import Decision, Integers, MpcState
+from service.network.case import Network
+from service.network.demand import Demand, expected_rates, poisson_scenario
+
+
+@dataclass(frozen=True)
+class ControlOutcome:
+    """A controller's answer: the decision to apply and where it came from."""
+
+    decision: Decision
+    source: str  # e.g. "milp", "network:3", "fallback:keep_order"
+    result: MpcResult  # the solve that produced the decision (its schedule covers the horizon)
+    time: float  # s of wall time for the whole control call
+
+
+class Controller(Protocol):
+    def __call__(self, state: MpcState) -> ControlOutcome: ...
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that makes an episode reproducible: demand seed, start index, initial depot ledgers."""
+
+    seed: int
+    s0: int
+    depot: tuple[int, ...]
+
+    @classmethod
+    def draw(cls, network: Network, seed: int) -> "EpisodeSpec":
+        """Random start in the case's start range and depot stocks in each line's range (MODEL.md C.5)."""
+        rng = np.random.default_rng([seed, 0x5EED])
+        lo, hi = network.episodes["start_range"]
+        depot = tuple(int(rng.integers(ln.initial_stock[0], ln.initial_stock[1] + 1)) for ln in network.lines)
+        return cls(seed=seed, s0=int(rng.integers(lo, hi)), depot=depot)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    step: int
+    s0: int
+    state: MpcState
+    outcome: ControlOutcome
+    stage_cost: float  # nonlinear cost of the applied services (MODEL.md B.6)
+
+
+@dataclass
+class Episode:
+    spec: EpisodeSpec
+    plant: Plant
+    steps: list[StepRecord] = field(default_factory=list)
+
+    @property
+    def cost(self) -> float:
+        return float(sum(s.stage_cost for s in self.steps))
+
+
+def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
+                    threads: int = 1) -> Controller:
+    """Solve the MILP; if it has no solution, fall back to minimum units in the planned order."""
+
+    def control(state: MpcState) -> ControlOutcome:
+        t0 = time.perf_counter()
+        res = solve_milp(network, state, time_limit, mip_rel_gap, threads)
+        source = "milp"
+        if not res.status.feasible:
+            res, source = fallback(network, state), "fallback:keep_order"
+        return ControlOutcome(res.decision(), source, res, time.perf_counter() - t0)
+
+    return control
+
+
+def fallback(network: Network, state: MpcState) -> MpcResult:
+    """Minimum composition in the planned order (MODEL.md F.6 step 2); raises if even that is infeasible."""
+    res = LpSession(network, state).solve(keep_order(network, state.horizon))
+    if not res.status.feasible:
+        raise RuntimeError(f"no feasible plan at s0={state.s0}: the fallback LP is {res.status}")
+    return res
+
+
+def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised") -> tuple[Demand, Demand]:
+    """The plant's demand and the forecast handed to the controller.
+
+    ``forecast="realised"`` gives the controller the plant's own Poisson realisation (as in the paper);
+    ``"expected"`` gives it the expected rates while the plant samples.
+    """
+    expected = expected_rates(network)
+    realised = poisson_scenario(network, expected, spec.seed)
+    if forecast == "realised":
+        return realised, realised
+    if forecast == "expected":
+        return realised, expected
+    raise ValueError(f"forecast: bad value {forecast!r} (expected 'realised' or 'expected')")
+
+
+def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
+    """Steps an episode may run before its window runs into the end of the day (MODEL.md C.5)."""
+    last = network.timetable.services - network.episodes["end_margin"] - horizon
+    return max(0, min(steps, last - s0 + 1))
+
+
+def episode(network: Network, controller: Controller, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
+            forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None) -> Episode:
+    """Run a whole episode and keep the plant (for checks and diagrams)."""
+    realised, predicted = scenario(network, spec, forecast)
+    plant = Plant(network, realised, spec.s0, spec.depot)
+    ep = Episode(spec, plant)
+    for rec in _loop(network, plant, controller, steps, horizon, predicted):
+        ep.steps.append(rec)
+        if on_step:
+            on_step(rec)
+    return ep
+
+
+def _loop(network, plant, controller, steps, horizon, predicted):
+    for step in range(max_steps(network, plant.s0, horizon, steps)):
+        state = plant.state(horizon, predicted)
+        outcome = controller(state)
+        applied = plant.apply(outcome.decision)
+        yield StepRecord(step, state.s0, state, outcome, applied_cost(network, plant, applied))
+
+
+def applied_cost(network: Network, plant: Plant, applied: list[tuple[int, int, int]]) -> float:
+    """Nonlinear stage cost of the services just applied, from the plant's realised values."""
+    total = 0.0
+    T = network.timetable.interval
+    for m, ln in enumerate(network.lines):
+        sel = np.array([(p, j) for (mm, p, j) in applied if mm == m])
+        p, j = sel[:, 0], sel[:, 1]
+        rec = plant.records[m]
+        dpre = network.planned_departure(m, 0)[p, 0] + T * j
+        total += nonlinear_cost(network.cost, rec.departure[p, j], dpre, dpre + T, rec.waiting[p, j],
+                                rec.before[p, j] - rec.boarded[p, j], rec.units[p, j] * (p < ln.platforms - 1),
+                                ln.energy[p])
+    return total
+
+
+__all__ = ["ControlOutcome", "Controller", "Episode", "EpisodeSpec", "Integers", "StepRecord", "Status",
+           "episode", "fallback", "milp_controller", "scenario"]
