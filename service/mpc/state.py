@@ -86,17 +86,17 @@ def validate_state(network: Network, state: MpcState) -> None:
                 raise StateError(f"{where}.{f}: shape {a.shape}, expected {shape} (platforms x services)")
             if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
                 bad = np.argwhere(~np.isfinite(a.astype(float)))[0].tolist()
-                raise StateError(f"{where}.{f}{bad}: not a finite number ({a[tuple(bad)]!r})")
+                raise StateError(f"{where}.{f}{bad}: not a finite number ({a[tuple(bad)].item()!r})")
         for f in ("boarded", "arrived", "transferred", "waiting", "rates", "running"):
             a = np.asarray(getattr(ls, f))
             if (a < 0).any():
                 bad = np.argwhere(a < 0)[0].tolist()
-                raise StateError(f"{where}.{f}{bad}: negative value {a[tuple(bad)]!r}")
+                raise StateError(f"{where}.{f}{bad}: negative value {a[tuple(bad)].item()!r}")
         u = np.asarray(ls.units)
         bad = (u[: P - 1] < lo_units) | (u[: P - 1] > hi_units) | (u != np.round(u))[: P - 1]
         if bad.any():
             i = np.argwhere(bad)[0].tolist()
-            raise StateError(f"{where}.units{i}: bad value {u[tuple(i)]!r} (expected an integer in [{lo_units}, {hi_units}])")
+            raise StateError(f"{where}.units{i}: bad value {u[tuple(i)].item()!r} (expected an integer in [{lo_units}, {hi_units}])")
         d = np.asarray(ls.departure)
         if (np.diff(d, axis=1) <= 0).any():
             p = int(np.argwhere(np.diff(d, axis=1) <= 0)[0][0])

@@ -1,0 +1,90 @@
+"""Closed loop: every applied schedule passes the independent checker; passengers and units are conserved."""
+
+import numpy as np
+import pytest
+
+from service.mpc.checker import check_plant, check_window
+from service.mpc.episode import EpisodeSpec, episode, milp_controller
+
+
+@pytest.fixture(scope="module")
+def tiny_episode(tiny):
+    applied = []
+    net = tiny
+    ctrl = milp_controller(net)
+
+    def checked(state):
+        out = ctrl(state)
+        assert check_window(net, state, out.result) == []
+        return out
+
+    ep = episode(net, checked, EpisodeSpec.draw(net, 11), steps=12, horizon=10)
+    for rec in ep.steps:
+        applied += [(0, p, int(j)) for p, j in enumerate(net.window_start(0, rec.s0) + 2)]
+    return ep, applied
+
+
+def test_every_applied_service_passes_the_checker(tiny, tiny_episode):
+    ep, applied = tiny_episode
+    assert len(ep.steps) == 12
+    assert check_plant(tiny, ep.plant, applied) == []
+
+
+def test_passengers_are_conserved_per_platform(tiny, tiny_episode):
+    ep, _ = tiny_episode
+    rec = ep.plant.records[0]
+    done = ~np.isnan(rec.boarded)
+    for p in range(tiny.lines[0].platforms):
+        j_last = int(np.flatnonzero(done[p]).max())
+        arrived = np.nansum(rec.inflow[p, : j_last + 2]) + np.nansum(rec.transferred[p, : j_last + 1])
+        boarded = np.nansum(rec.boarded[p, : j_last + 1])
+        assert arrived == pytest.approx(boarded + rec.waiting[p, j_last + 1], rel=1e-12, abs=1e-9)
+        # section flow: what arrives at p is what boarded at p-1 on the same run
+        if p:
+            both = done[p] & done[p - 1]
+            assert np.allclose(rec.arrived[p, both], rec.boarded[p - 1, both])
+
+
+def test_depot_units_are_conserved(tiny, tiny_episode):
+    ep, _ = tiny_episode
+    plant, rec = ep.plant, ep.plant.records[0]
+    t_roll = tiny.operations.t_roll
+    for t in np.linspace(0, np.nanmax(rec.departure), 50):
+        out = (rec.departure[0] <= t) & ~(rec.departure[-1] + t_roll <= t)
+        on_line = int(rec.units[0, np.nan_to_num(rec.departure[0], nan=np.inf) <= t].sum()
+                      - rec.units[-1, np.nan_to_num(rec.departure[-1], nan=np.inf) + t_roll <= t].sum())
+        assert on_line == int(rec.units[0, out].sum())
+        assert plant.depot_physical(0, t) + on_line == plant.total_units[0]
+        assert plant.depot_physical(0, t) >= 0
+
+
+def test_checker_catches_a_broken_schedule(tiny, tiny_episode):
+    ep, applied = tiny_episode
+    rec = ep.plant.records[0]
+    m, p, j = applied[-3]
+    saved = rec.departure[p, j]
+    try:
+        rec.departure[p, j] = saved + 10_000
+        rules = {v.rule for v in check_plant(tiny, ep.plant, applied)}
+        assert "departure not before the next scheduled" in rules
+    finally:
+        rec.departure[p, j] = saved
+
+
+@pytest.mark.slow
+def test_beijing_closed_loop_passes_the_checker(beijing):
+    net = beijing
+    ctrl = milp_controller(net)
+    applied = []
+
+    def checked(state):
+        out = ctrl(state)
+        assert out.source == "milp"
+        assert check_window(net, state, out.result) == []
+        return out
+
+    ep = episode(net, checked, EpisodeSpec.draw(net, 5), steps=3, horizon=40)
+    for rec in ep.steps:
+        for m in range(len(net.lines)):
+            applied += [(m, p, int(j)) for p, j in enumerate(net.window_start(m, rec.s0) + 2)]
+    assert check_plant(net, ep.plant, applied) == []
