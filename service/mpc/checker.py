@@ -129,17 +129,14 @@ def check_window(network: Network, state, result) -> list[Violation]:
     return out
 
 
-def check_plant(network: Network, plant, services: list[tuple[int, int, int]]) -> list[Violation]:
-    """Check the applied ``services`` of a plant, and the physical depot stock over the whole day."""
+def check_plant(network: Network, plant) -> list[Violation]:
+    """Check every service a controller decided in the plant, and the physical depot stock over the day."""
     out = []
     T_roll = network.operations.t_roll
     for m, ln in enumerate(network.lines):
         rec = plant.records[m]
         P, J = rec.departure.shape
-        dec = np.zeros((P, J), bool)
-        for mm, p, j in services:
-            if mm == m:
-                dec[p, j] = True
+        dec = rec.applied
         units = np.where(np.isnan(rec.departure), np.nan, rec.units.astype(float))
         tl = Timeline(rec.departure, rec.arrival, rec.running, units, rec.before, rec.boarded, dec)
         out += check_timeline(network, m, tl)

@@ -51,9 +51,8 @@ def run(args: argparse.Namespace) -> int:
     print("\n".join(rows))
     print(f"realised nonlinear cost over {len(ep.steps)} steps: {ep.cost:.2f}")
     args.out.mkdir(parents=True, exist_ok=True)
-    windows = [(spec.s0 + 2, spec.s0 + 1 + len(ep.steps)) for _ in net.lines]
     for suffix in ("png", "svg"):
-        path = train_graph(net, ep.plant.records, windows, args.out / f"train_graph.{suffix}",
+        path = train_graph(net, ep.plant.records, args.out / f"train_graph.{suffix}",
                            f"{net.name}: closed loop from s0={spec.s0}, {len(ep.steps)} steps ({args.controller})")
     summary = {"spec": spec.__dict__, "cost": ep.cost, "steps": [
         {"step": s.step, "s0": s.s0, "source": s.outcome.source, "status": s.outcome.result.status.value,

@@ -32,11 +32,13 @@ class LineRecord:
     arrived: np.ndarray
     transferred: np.ndarray
     inflow: np.ndarray  # passengers arriving at the platform in the interval before j (rho * length)
+    applied: np.ndarray  # bool, decided by a controller (False for the initial timetable)
 
     @classmethod
     def empty(cls, P: int, J: int) -> "LineRecord":
         nan = lambda extra=0: np.full((P, J + extra), np.nan)  # noqa: E731
-        return cls(nan(), nan(), nan(), np.zeros((P, J), int), nan(1), nan(), nan(), nan(), nan(), nan(1))
+        return cls(nan(), nan(), nan(), np.zeros((P, J), int), nan(1), nan(), nan(), nan(), nan(), nan(1),
+                   np.zeros((P, J), bool))
 
 
 class Plant:
@@ -122,6 +124,7 @@ class Plant:
                 rec.units[p, j[p]] = rec.units[0, j[p]]
                 rec.arrival[p, j[p]] = (decision.arrival[m][0] if p == 0 else
                                         rec.departure[p - 1, j[p]] + rec.running[p - 1, j[p]])
+                rec.applied[p, j[p]] = True
                 todo.append((m, p, int(j[p])))
             self.events[m].append((float(rec.departure[0, j[0]]), -u0))
             self.events[m].append((float(rec.departure[P - 1, j[P - 1]] + ops.t_roll), int(rec.units[P - 1, j[P - 1]])))

@@ -9,7 +9,6 @@ from service.mpc.episode import EpisodeSpec, episode, milp_controller
 
 @pytest.fixture(scope="module")
 def tiny_episode(tiny):
-    applied = []
     net = tiny
     ctrl = milp_controller(net)
 
@@ -18,20 +17,18 @@ def tiny_episode(tiny):
         assert check_window(net, state, out.result) == []
         return out
 
-    ep = episode(net, checked, EpisodeSpec.draw(net, 11), steps=12, horizon=10)
-    for rec in ep.steps:
-        applied += [(0, p, int(j)) for p, j in enumerate(net.window_start(0, rec.s0) + 2)]
-    return ep, applied
+    return episode(net, checked, EpisodeSpec.draw(net, 11), steps=12, horizon=10)
 
 
 def test_every_applied_service_passes_the_checker(tiny, tiny_episode):
-    ep, applied = tiny_episode
+    ep = tiny_episode
     assert len(ep.steps) == 12
-    assert check_plant(tiny, ep.plant, applied) == []
+    assert ep.plant.records[0].applied.sum() == 12 * tiny.lines[0].platforms
+    assert check_plant(tiny, ep.plant) == []
 
 
 def test_passengers_are_conserved_per_platform(tiny, tiny_episode):
-    ep, _ = tiny_episode
+    ep = tiny_episode
     rec = ep.plant.records[0]
     done = ~np.isnan(rec.boarded)
     for p in range(tiny.lines[0].platforms):
@@ -46,7 +43,7 @@ def test_passengers_are_conserved_per_platform(tiny, tiny_episode):
 
 
 def test_depot_units_are_conserved(tiny, tiny_episode):
-    ep, _ = tiny_episode
+    ep = tiny_episode
     plant, rec = ep.plant, ep.plant.records[0]
     t_roll = tiny.operations.t_roll
     for t in np.linspace(0, np.nanmax(rec.departure), 50):
@@ -59,24 +56,29 @@ def test_depot_units_are_conserved(tiny, tiny_episode):
 
 
 def test_checker_catches_a_broken_schedule(tiny, tiny_episode):
-    ep, applied = tiny_episode
+    ep = tiny_episode
     rec = ep.plant.records[0]
-    m, p, j = applied[-3]
-    saved = rec.departure[p, j]
-    try:
-        rec.departure[p, j] = saved + 10_000
-        rules = {v.rule for v in check_plant(tiny, ep.plant, applied)}
-        assert "departure not before the next scheduled" in rules
-    finally:
-        rec.departure[p, j] = saved
+    p = 2
+    j = int(np.flatnonzero(rec.applied[p])[-3])
+    broken = {"departure": 10_000.0, "running": 500.0, "boarded": 5_000.0}
+    expect = {"departure": "departure not before the next scheduled", "running": "running time outside band",
+              "boarded": "boarding above capacity"}
+    for field, delta in broken.items():
+        arr = getattr(rec, field)
+        saved = arr[p, j]
+        try:
+            arr[p, j] = saved + delta
+            rules = {v.rule for v in check_plant(tiny, ep.plant)}
+            assert expect[field] in rules
+        finally:
+            arr[p, j] = saved
+    assert check_plant(tiny, ep.plant) == []
 
 
 @pytest.mark.slow
 def test_beijing_closed_loop_passes_the_checker(beijing):
     net = beijing
     ctrl = milp_controller(net)
-    applied = []
-
     def checked(state):
         out = ctrl(state)
         assert out.source == "milp"
@@ -84,7 +86,4 @@ def test_beijing_closed_loop_passes_the_checker(beijing):
         return out
 
     ep = episode(net, checked, EpisodeSpec.draw(net, 5), steps=3, horizon=40)
-    for rec in ep.steps:
-        for m in range(len(net.lines)):
-            applied += [(m, p, int(j)) for p, j in enumerate(net.window_start(m, rec.s0) + 2)]
-    assert check_plant(net, ep.plant, applied) == []
+    assert check_plant(net, ep.plant) == []
