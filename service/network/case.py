@@ -414,3 +414,16 @@ def _build_transfers(raw: Any, lines: tuple[Line, ...], tt: Timetable) -> tuple[
                                 "receiving one; only 0, -1, -2 (inside the window, not later) are supported")
             links.append(TransferLink(m, p, q_line, q, lag, window_lag))
     return tuple(links)
+
+
+def restrict(network: Network, codes: list[str] | tuple[str, ...]) -> Network:
+    """The same case with only the lines ``codes`` (in that order); transfers between kept lines remain."""
+    from dataclasses import replace
+
+    keep = [network.line(c) for c in codes]
+    new_index = {ln.index: i for i, ln in enumerate(keep)}
+    lines = tuple(replace(ln, index=i) for i, ln in enumerate(keep))
+    transfers = tuple(replace(t, line=new_index[t.line], src_line=new_index[t.src_line])
+                      for t in network.transfers if t.line in new_index and t.src_line in new_index)
+    return replace(network, name=f"{network.name}[{','.join(codes)}]", lines=lines, transfers=transfers,
+                   digest=f"{network.digest}:{','.join(codes)}")

@@ -1,0 +1,81 @@
+"""The methods of the paper's Table 2 (MODEL.md G.2) as closed-loop controllers, built inside a worker.
+
+A method is plain data (picklable) so the evaluation can ship it to a process pool or Ray; ``controller``
+builds the real controller where it runs. A method that cannot run here says why in ``unavailable``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass
+from pathlib import Path
+
+from service.mpc.episode import Controller, milp_controller
+from service.network.case import Network
+
+PAPER = {  # MODEL.md G.2: gap mean, max, std (%), CPU mean, max, std (s)
+    "I": (0.00, 0.00, 0.00, 196.00, 600.40, 272.50),
+    "II": (0.00, 3.07, 0.24, 26.99, 240.1, 39.01),
+    "III": (0.30, 1.47, 0.35, 4.00, 115.3, 10.13),
+    "IV": (7.38, 44.66, 9.61, 6.88, 56.07, 7.18),
+    "V": (8.03, 44.27, 10.27, 0.15, 0.37, 0.11),
+    "VI": (0.25, 5.58, 1.30, 6.65, 30.45, 5.62),
+    "VII": (0.15, 3.61, 0.92, 0.16, 0.41, 0.03),
+}
+
+
+@dataclass(frozen=True)
+class Method:
+    key: str  # I, III, V, VII, VII-topk, VII-forecast, II, IV, VI
+    label: str
+    kind: str  # milp | learned | nlp
+    time_limit: float = 240.0
+    mip_gap: float = 1e-3
+    models: str | None = None  # ensemble directory for learned methods
+    forecast: str = "realised"
+    top_k: int = 0  # > 0: solve the top-k networks in parallel and keep the cheapest feasible
+
+    def unavailable(self) -> str | None:
+        """Why this method cannot run on this machine, or None."""
+        if self.kind == "nlp":
+            if not any(importlib.util.find_spec(m) for m in ("pyscipopt", "casadi")):
+                return "no nonconvex NLP/MINLP solver installed (pyscipopt or casadi)"
+            return "the NLP variants are not implemented yet"
+        if self.kind == "learned":
+            if not self.models or not (Path(self.models) / "manifest.json").is_file():
+                return f"no ensemble manifest at {self.models!r}"
+            if self.top_k and importlib.util.find_spec("service.control") is None:
+                return "the parallel top-k controller (service.control) is not available"
+        return None
+
+    def controller(self, network: Network) -> Controller:
+        if self.kind == "milp":
+            return milp_controller(network, self.time_limit, self.mip_gap, threads=1)
+        if self.kind == "learned":
+            from service.learning.controller import learned_controller
+            from service.learning.ensemble import load_ensemble
+
+            ensemble = load_ensemble(Path(self.models), network)
+            if self.top_k:
+                from service.control.controller import parallel_controller
+
+                return parallel_controller(network, ensemble, self.top_k, self.time_limit)
+            return learned_controller(network, ensemble, self.time_limit)
+        raise RuntimeError(f"method {self.key}: {self.unavailable()}")
+
+
+def default_methods(models: str, full_models: str | None, benchmark_limit: float = 600.0,
+                    step: float = 240.0, top_k: int = 4) -> list[Method]:
+    """(I) and (III) MILPs, (V)/(VII) learning + LP, the NLP variants, and two settings beyond the paper."""
+    return [
+        Method("I", "(I) Benchmark: MILP, long limit, gap 1e-4", "milp", benchmark_limit, 1e-4),
+        Method("II", "(II) MINLP", "nlp"),
+        Method("III", "(III) MILP, T = 240 s, gap 1e-3", "milp", step, 1e-3),
+        Method("IV", "(IV) Learning + NLP", "nlp"),
+        Method("V", "(V) Learning + LP, full state", "learned", step, models=full_models),
+        Method("VI", "(VI) Learning + NLP, reduced state", "nlp"),
+        Method("VII", "(VII) Learning + LP, reduced state", "learned", step, models=models),
+        Method("VII-topk", f"(VII) parallel top-{top_k}", "learned", step, models=models, top_k=top_k),
+        Method("VII-forecast", "(VII) forecast = expectation, plant sampled", "learned", step, models=models,
+               forecast="expected"),
+    ]

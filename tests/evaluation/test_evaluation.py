@@ -1,0 +1,71 @@
+"""A miniature evaluation on the tiny case runs end to end; (I) has zero gap; costs recompute from the plant."""
+
+import json
+
+import numpy as np
+import pytest
+
+from service.evaluation.methods import Method
+from service.evaluation.report import write_report
+from service.evaluation.run import evaluate
+from service.mpc.checker import check_plant, planned
+from service.mpc.episode import EpisodeSpec, episode, milp_controller
+
+
+def recompute_cost(network, plant) -> float:
+    """Nonlinear index of every decided service from the plant's records and the checker's own timetable."""
+    w, total = network.cost, 0.0
+    for m, ln in enumerate(network.lines):
+        rec = plant.records[m]
+        dpre, _ = planned(network, m, rec.departure.shape[1])
+        p, j = np.nonzero(rec.applied)
+        d = rec.departure[p, j]
+        left = rec.before[p, j] - rec.boarded[p, j]
+        units = np.where(p < ln.platforms - 1, rec.units[p, j], 0)
+        total += w.w1 * (rec.waiting[p, j] * (d - dpre[p, j]) + left * (dpre[p, j + 1] - d)).sum()
+        total += w.w2 * (units * ln.energy[p]).sum()
+    return float(total)
+
+
+def test_realised_cost_recomputes_from_the_trajectory(tiny):
+    ep = episode(tiny, milp_controller(tiny), EpisodeSpec.draw(tiny, 4), steps=5, horizon=8)
+    assert check_plant(tiny, ep.plant) == []
+    assert recompute_cost(tiny, ep.plant) == pytest.approx(ep.cost, rel=1e-9)
+
+
+def test_miniature_evaluation_end_to_end(tiny, tmp_path):
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), Method("III", "(III) MILP", "milp", 60.0, 1e-2),
+               Method("II", "(II) MINLP", "nlp")]
+    results = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
+    assert set(results) == {"I", "III"}  # II is reported as not run
+    path = write_report(results, methods, tmp_path, {"case": "tiny", "episodes": 2})
+    text = path.read_text()
+    assert "(II) MINLP | not run:" in text and "| (I) benchmark | 0.00 | 0.00 | 0.00 |" in text
+    stats = json.loads((tmp_path / "results.json").read_text())
+    assert stats["I"]["gap_episode"] == {"mean": 0.0, "max": 0.0, "std": 0.0}
+    assert stats["III"]["steps"] == 6
+    for png in ("gap_distribution.png", "cpu_time.png", "episode_cost.png"):
+        assert (tmp_path / png).stat().st_size > 5_000
+    # resume: a second call runs nothing new and returns the same results
+    again = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
+    assert again == results
+
+
+def test_scaling_table_and_plot(tiny, tmp_path):
+    from service.evaluation.scaling import scaling
+    from service.evaluation.scaling_report import write_scaling
+
+    rows = scaling(tiny, horizons=(6, 10), states=1, time_limit=30)
+    assert [r["horizon"] for r in rows] == [6, 10]
+    assert rows[0]["cols"] < rows[1]["cols"] and rows[0]["integers"] == 3 * (6 - 2)
+    path = write_scaling(rows, tmp_path, {"case": "tiny"})
+    assert "| 10 | T1 |" in path.read_text() and (tmp_path / "scaling.png").exists()
+
+
+def test_restrict_keeps_only_links_between_kept_lines(beijing):
+    from service.network.case import restrict
+
+    one = restrict(beijing, ["L13"])
+    assert [ln.code for ln in one.lines] == ["L13"] and one.transfers == ()
+    two = restrict(beijing, ["LC", "L13"])
+    assert {(t.line, t.src_line) for t in two.transfers} == {(0, 1), (1, 0)}
