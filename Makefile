@@ -25,7 +25,7 @@ test: install
 	$(BIN)/python -m pytest -q
 
 bench: install
-	$(BIN)/python bench/mpc.py
+	$(BIN)/python -m bench.mpc
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

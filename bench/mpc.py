@@ -1,6 +1,6 @@
 """MPC core benchmark on the Beijing case: sizes, assembly, cold LP, warm LP re-solve and MILP times.
 
-Run: ``.venv/bin/python bench/mpc.py [--states 12] [--case beijing]``. States come from closed-loop MILP
+Run from the repository root: ``.venv/bin/python -m bench.mpc [--states 12] [--case beijing]``. States come from closed-loop MILP
 episodes (several seeds). Reports medians and spread, and ratios measured in the same run:
 assembly / cold LP and MILP / cold LP, cold / warm LP. Writes bench/results/mpc.json.
 """
@@ -26,6 +26,25 @@ from service.network.case import load_case
 
 def spread(xs):
     return {"median": st.median(xs), "min": min(xs), "max": max(xs), "p90": float(np.percentile(xs, 90))}
+
+
+def table(s: dict) -> str:
+    """The markdown table that docs/mpc.md quotes."""
+    z, t, it = s["size"], s["time_s"], s["iterations"]
+    fmt = lambda d, k=1.0, p=3: f"{d['median'] * k:.{p}f} [{d['min'] * k:.{p}f}–{d['max'] * k:.{p}f}]"  # noqa: E731
+    rows = [
+        ("rows / columns / non-zeros", f"{z['rows']['median']:.0f} / {z['cols']['median']:.0f} / {z['nnz']['median']:.0f}"),
+        ("integer columns", f"{z['integers']['median']:.0f}"),
+        ("assembly (numpy), ms", fmt(t["assembly_s"], 1e3, 1)),
+        ("LP, integers fixed, cold, s", fmt(t["lp_cold_s"]) + f" ({it['lp_cold_iter']['median']:.0f} iterations)"),
+        ("LP warm re-solve after changing the integers, s", fmt(t["lp_warm_s"]) + f" ({it['lp_warm_iter']['median']:.0f} iterations)"),
+        ("MILP, mip_rel_gap 1e-3, s (p90)", fmt(t["milp_s"]) + f" ({t['milp_s']['p90']:.2f})"),
+        ("assembly / cold LP (median)", f"{s['assembly_over_lp']:.3f}"),
+        ("cold LP / warm LP (median)", f"{s['cold_over_warm']:.1f}"),
+        ("MILP / cold LP (median)", f"{s['milp_over_lp']:.2f}"),
+    ]
+    head = f"States: {s['states']} closed-loop states, {s['case']}, N_p = {s['horizon']}; median [min–max].\n\n"
+    return head + "| quantity | value |\n|---|---|\n" + "\n".join(f"| {a} | {b} |" for a, b in rows) + "\n"
 
 
 def main() -> None:
@@ -81,6 +100,7 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=1))
+    args.out.with_suffix(".md").write_text(table(summary))
     t = summary["time_s"]
     print(f"\nmedian assembly {t['assembly_s']['median'] * 1e3:.1f} ms | cold LP {t['lp_cold_s']['median']:.3f} s | "
           f"warm LP {t['lp_warm_s']['median']:.3f} s | MILP {t['milp_s']['median']:.3f} s")
