@@ -7,6 +7,8 @@ takes the simplex path). Fixing other integers on the same object re-solves warm
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 
 import highspy
@@ -17,6 +19,20 @@ from service.mpc.problem import HISTORY, Problem
 from service.mpc.results import LineSchedule, MpcResult, Status
 from service.mpc.state import Integers
 
+def _quiet_first_instance() -> None:
+    """HiGHS prints its banner on stdout when the first ``Highs`` of a process is made; swallow it once."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+_quiet_first_instance()
 _HS = highspy.HighsModelStatus
 _STATUS = {
     _HS.kOptimal: Status.OPTIMAL,
