@@ -1,0 +1,26 @@
+# Settings of the service (RESCHED_* environment variables, see service/settings.py). Secrets (the database
+# URL with its password, the API key) are in the Secret `resched` (secret.template.yaml), not here.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: resched-config
+  labels:
+    app.kubernetes.io/name: resched
+data:
+  RESCHED_CASE: beijing
+  RESCHED_HORIZON: "40"
+  RESCHED_BUDGET_S: "10"
+  RESCHED_MILP_FALLBACK_S: "5"
+  RESCHED_MAX_CONCURRENCY: "2"
+  RESCHED_TOP_K: "1"
+  # One thread per native library and per control call: with RESCHED_MAX_CONCURRENCY = 2 the pod needs
+  # two cores at most (the CPU limit). Raise these with the limit, not alone.
+  RESCHED_TORCH_THREADS: "1"
+  RESCHED_HIGHS_THREADS: "1"
+  # The migration Job migrates before the roll-out; replicas starting at once must not race it.
+  RESCHED_MIGRATE_ON_STARTUP: "false"
+  # Time uvicorn gives in-flight requests after SIGTERM: the control budget (10 s) plus persisting.
+  # Must stay below the preStop pause and terminationGracePeriodSeconds (deployment.yaml; a test checks).
+  RESCHED_GRACEFUL_SHUTDOWN_S: "15"
+  RESCHED_SHADOW_MILP: "false"
+  RESCHED_PROTECT_READS: "false"

@@ -1,0 +1,171 @@
+# Unit tests of alerts.yml: `promtool test rules deploy/prometheus/alerts.test.yml` (run by tests/deploy).
+# Series are sampled every minute; eval_time counts from 0.
+rule_files:
+  - alerts.yml
+
+evaluation_interval: 1m
+
+tests:
+  # A healthy replica: decisions every 4 min from network 0, fast, ready. Nothing fires.
+  - interval: 1m
+    input_series:
+      - series: 'resched_last_decision_timestamp_seconds{job="resched", instance="a:8000"}'
+        values: '0 0 0 0 240 240 240 240 480 480 480 480 720 720 720 720 960 960 960 960 1200'
+      - series: 'resched_decisions_total{job="resched", instance="a:8000", source="network:0"}'
+        values: '0 0 0 0 1 1 1 1 2 2 2 2 3 3 3 3 4 4 4 4 5'
+      - series: 'resched_ready{job="resched", instance="a:8000"}'
+        values: '1x20'
+      - series: 'resched_requests_total{job="resched", instance="a:8000", outcome="error"}'
+        values: '0x20'
+    alert_rule_test:
+      - {eval_time: 20m, alertname: ReschedNoRecentDecision, exp_alerts: []}
+      - {eval_time: 20m, alertname: ReschedFallbackShareHigh, exp_alerts: []}
+      - {eval_time: 20m, alertname: ReschedNotReady, exp_alerts: []}
+      - {eval_time: 20m, alertname: ReschedNoReadyReplica, exp_alerts: []}
+      - {eval_time: 20m, alertname: ReschedErrors, exp_alerts: []}
+
+  # The last decision at t = 60 s: quiet after one step (t = 5 min), firing after two (t = 10 min).
+  # With two replicas, the one that decided recently keeps the alert quiet.
+  - interval: 1m
+    input_series:
+      - series: 'resched_last_decision_timestamp_seconds{job="resched", instance="a:8000"}'
+        values: '60x20'
+      - series: 'resched_last_decision_timestamp_seconds{job="other", instance="b:8000"}'
+        values: '60x20'
+    alert_rule_test:
+      - eval_time: 5m
+        alertname: ReschedNoRecentDecision
+        exp_alerts: []
+      - eval_time: 10m
+        alertname: ReschedNoRecentDecision
+        exp_alerts:
+          - exp_labels: {severity: critical, job: resched}
+            exp_annotations:
+              summary: "No successful rescheduling decision for 9m 0s"
+              description: >-
+                No replica of resched served a feasible decision in the last two control steps (480 s).
+                Check that the dispatch system reaches POST /reschedule (resched_requests_total by outcome) and
+                that the service is ready (GET /readyz).
+
+  - interval: 1m
+    input_series:
+      - series: 'resched_last_decision_timestamp_seconds{job="resched", instance="a:8000"}'
+        values: '60x20'
+      - series: 'resched_last_decision_timestamp_seconds{job="resched", instance="b:8000"}'
+        values: '60x8 540x12'
+    alert_rule_test:
+      - eval_time: 10m
+        alertname: ReschedNoRecentDecision
+        exp_alerts: []
+
+  # Half of the decisions from fallbacks for an hour: fires once the share held for 30 min.
+  - interval: 1m
+    input_series:
+      - series: 'resched_decisions_total{job="resched", instance="a:8000", source="network:0"}'
+        values: '0+1x90'
+      - series: 'resched_decisions_total{job="resched", instance="a:8000", source="fallback:shift"}'
+        values: '0+1x90'
+    alert_rule_test:
+      - eval_time: 20m
+        alertname: ReschedFallbackShareHigh
+        exp_alerts: []
+      - eval_time: 70m
+        alertname: ReschedFallbackShareHigh
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "50% of decisions come from fallbacks"
+              description: >-
+                More than 25 % of the decisions of the last 30 min were not from an ensemble network. See the
+                "Decision sources" panel; consider retraining the ensemble or raising RESCHED_BUDGET_S.
+
+  # Replica a: every request between 0.5 s and 10 s; replica b: all under 0.5 s. Pooled over the job,
+  # p95 interpolates to 0.5 + 0.9 x 9.5 = 9.05 s, above 5 s.
+  - interval: 1m
+    input_series:
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="0.5"}'
+        values: '0x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="10.0"}'
+        values: '0+1x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="+Inf"}'
+        values: '0+1x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="0.5"}'
+        values: '0+1x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="10.0"}'
+        values: '0+1x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="+Inf"}'
+        values: '0+1x120'
+    alert_rule_test:
+      - eval_time: 90m
+        alertname: ReschedLatencyP95High
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "p95 rescheduling latency 9.05s"
+              description: >-
+                The 95th percentile of the total request time over the last hour is above 5 s. Check the
+                per-stage latency panel (solve vs infer vs persist) and the CPU limits / thread settings.
+
+  # One of two replicas not ready: a warning for it, no critical. Both not ready: the critical too.
+  - interval: 1m
+    input_series:
+      - series: 'resched_ready{job="resched", instance="a:8000"}'
+        values: '0x10 0x10'
+      - series: 'resched_ready{job="resched", instance="b:8000"}'
+        values: '1x10 0x10'
+    alert_rule_test:
+      - eval_time: 8m
+        alertname: ReschedNotReady
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched, instance: "a:8000"}
+            exp_annotations:
+              summary: "a:8000 is not ready"
+              description: >-
+                resched_ready has been 0 for 5 min on a:8000. GET /readyz names the cause
+                (models state and error, database reachability).
+      - eval_time: 8m
+        alertname: ReschedNoReadyReplica
+        exp_alerts: []
+      - eval_time: 15m
+        alertname: ReschedNoReadyReplica
+        exp_alerts:
+          - exp_labels: {severity: critical, job: resched}
+            exp_annotations:
+              summary: "No ready replica of the rescheduling service"
+              description: >-
+                Either every replica reports resched_ready = 0 or Prometheus scrapes none. Check the pods /
+                containers and GET /readyz.
+
+  # Nothing scraped at all: the absent() branch fires.
+  - interval: 1m
+    input_series:
+      - series: 'up{job="resched", instance="a:8000"}'
+        values: '0x10'
+    alert_rule_test:
+      - eval_time: 5m
+        alertname: ReschedNoReadyReplica
+        exp_alerts:
+          - exp_labels: {severity: critical, job: resched}
+            exp_annotations:
+              summary: "No ready replica of the rescheduling service"
+              description: >-
+                Either every replica reports resched_ready = 0 or Prometheus scrapes none. Check the pods /
+                containers and GET /readyz.
+
+  # A server error: fires at once.
+  - interval: 1m
+    input_series:
+      - series: 'resched_requests_total{job="resched", instance="a:8000", outcome="error"}'
+        values: '0 0 0 1 1 1 1 1 1 1'
+      - series: 'resched_requests_total{job="resched", instance="a:8000", outcome="ok"}'
+        values: '0+1x10'
+    alert_rule_test:
+      - eval_time: 5m
+        alertname: ReschedErrors
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "POST /reschedule answered with server errors"
+              description: >-
+                Requests that ended in outcome "error" in the last 15 min: 1. The service logs carry the
+                traceback; the stored request (body hash) reproduces it.

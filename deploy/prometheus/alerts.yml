@@ -1,0 +1,93 @@
+# Alert rules of the rescheduling service. Checked in CI with `promtool check rules` and unit-tested with
+# `promtool test rules alerts.test.yml` (tests/deploy). Every metric named here is part of the service's
+# metrics contract (service/observability/metrics.py); a test keeps the two in step.
+#
+# The dispatch system POSTs a state every control step (240 s). Queries aggregate over all pods of the job:
+# with N replicas behind a load balancer a single pod may see a request only every N x 240 s.
+groups:
+  - name: resched
+    rules:
+      - alert: ReschedNoRecentDecision
+        # Two control steps (2 x 240 s) without a feasible decision served by any replica: trains run on a
+        # plan nobody is updating. The gauge is 0 until the first decision, so a fresh deployment that never
+        # decided fires too, which is intended (the dispatch system is not reaching it).
+        expr: time() - max by (job) (resched_last_decision_timestamp_seconds{job="resched"}) > 2 * 240
+        labels:
+          severity: critical
+        annotations:
+          summary: "No successful rescheduling decision for {{ $value | humanizeDuration }}"
+          description: >-
+            No replica of {{ $labels.job }} served a feasible decision in the last two control steps (480 s).
+            Check that the dispatch system reaches POST /reschedule (resched_requests_total by outcome) and
+            that the service is ready (GET /readyz).
+
+      - alert: ReschedFallbackShareHigh
+        # Share of decisions that came from the fallback ladder (shifted plan, minimum units, MILP) rather
+        # than an ensemble network. 30 min is about 7 control steps; a sustained share above a quarter means
+        # the networks no longer fit the traffic (retrain) or the time budget is too tight.
+        expr: |
+          (
+            sum by (job) (increase(resched_decisions_total{job="resched", source=~"fallback:.*"}[30m]))
+          /
+            sum by (job) (increase(resched_decisions_total{job="resched"}[30m]))
+          ) > 0.25
+        for: 30m
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $value | humanizePercentage }} of decisions come from fallbacks"
+          description: >-
+            More than 25 % of the decisions of the last 30 min were not from an ensemble network. See the
+            "Decision sources" panel; consider retraining the ensemble or raising RESCHED_BUDGET_S.
+
+      - alert: ReschedLatencyP95High
+        # End-to-end p95 of POST /reschedule over the last hour above 5 s, half the default control budget
+        # (RESCHED_BUDGET_S = 10 s): answers get close to the budget, where ensemble members are cut short.
+        expr: |
+          histogram_quantile(0.95,
+            sum by (job, le) (rate(resched_stage_seconds_bucket{job="resched", stage="total"}[1h]))
+          ) > 5
+        for: 15m
+        labels:
+          severity: warning
+        annotations:
+          summary: "p95 rescheduling latency {{ $value | humanizeDuration }}"
+          description: >-
+            The 95th percentile of the total request time over the last hour is above 5 s. Check the
+            per-stage latency panel (solve vs infer vs persist) and the CPU limits / thread settings.
+
+      - alert: ReschedNotReady
+        # A process that is up but not ready: models failed to load or warm, or the database is unreachable.
+        # Kubernetes takes such a pod out of the Service; this says why the capacity is gone.
+        expr: resched_ready{job="resched"} == 0
+        for: 5m
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.instance }} is not ready"
+          description: >-
+            resched_ready has been 0 for 5 min on {{ $labels.instance }}. GET /readyz names the cause
+            (models state and error, database reachability).
+
+      - alert: ReschedNoReadyReplica
+        # No replica ready at all, or none scraped (absent): nobody can answer the dispatch system.
+        expr: max by (job) (resched_ready{job="resched"}) == 0 or absent(resched_ready{job="resched"})
+        for: 2m
+        labels:
+          severity: critical
+        annotations:
+          summary: "No ready replica of the rescheduling service"
+          description: >-
+            Either every replica reports resched_ready = 0 or Prometheus scrapes none. Check the pods /
+            containers and GET /readyz.
+
+      - alert: ReschedErrors
+        # Outcome "error" is a bug by contract (no input should produce a 5xx).
+        expr: sum by (job) (increase(resched_requests_total{job="resched", outcome="error"}[15m])) > 0
+        labels:
+          severity: warning
+        annotations:
+          summary: "POST /reschedule answered with server errors"
+          description: >-
+            Requests that ended in outcome "error" in the last 15 min: {{ $value }}. The service logs carry the
+            traceback; the stored request (body hash) reproduces it.
