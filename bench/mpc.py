@@ -18,9 +18,9 @@ import highspy
 import numpy as np
 
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
+from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.problem import build_problem
-from service.mpc.heuristics import keep_order
 from service.network.case import load_case
 
 
@@ -31,7 +31,7 @@ def spread(xs):
 def table(s: dict) -> str:
     """The markdown table that docs/mpc.md quotes."""
     z, t, it = s["size"], s["time_s"], s["iterations"]
-    fmt = lambda d, k=1.0, p=3: f"{d['median'] * k:.{p}f} [{d['min'] * k:.{p}f}–{d['max'] * k:.{p}f}]"  # noqa: E731
+    fmt = lambda d, k=1.0, p=3: f"{d['median'] * k:.{p}f} [{d['min'] * k:.{p}f}–{d['max'] * k:.{p}f}]"
     rows = [
         ("rows / columns / non-zeros", f"{z['rows']['median']:.0f} / {z['cols']['median']:.0f} / {z['nnz']['median']:.0f}"),
         ("integer columns", f"{z['integers']['median']:.0f}"),
@@ -78,14 +78,14 @@ def main() -> None:
         assert abs(warm.objective - cold.objective) <= 1e-7 * abs(cold.objective)
         rows.append({
             "s0": state.s0, "rows": problem.shape[0], "cols": problem.shape[1], "nnz": problem.nnz,
-            "integers": int(len(problem.integer)), "assembly_s": assembly, "milp_s": milp.solve_time,
+            "integers": len(problem.integer), "assembly_s": assembly, "milp_s": milp.solve_time,
             "milp_status": milp.status.value, "milp_gap": milp.mip_gap, "milp_nodes": milp.nodes,
             "lp_cold_s": cold.solve_time, "lp_cold_iter": cold.iterations,
             "lp_warm_s": warm.solve_time, "lp_warm_iter": warm.iterations,
         })
         print(f"[{i + 1}/{len(states)}] s0={state.s0} assembly {assembly * 1e3:.1f} ms, cold LP {cold.solve_time:.3f} s "
               f"({cold.iterations} it), warm {warm.solve_time:.3f} s ({warm.iterations} it), MILP {milp.solve_time:.3f} s")
-    col = lambda k: [r[k] for r in rows]  # noqa: E731
+    col = lambda k: [r[k] for r in rows]
     summary = {
         "case": net.name, "horizon": args.horizon, "states": len(rows),
         "machine": {"cpu": platform.processor() or platform.machine(), "python": platform.python_version(),

@@ -12,10 +12,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from service.evaluation.methods import PAPER, Method  # noqa: E402
+from service.evaluation.methods import PAPER, Method
 
 REFERENCE = "I"
 

@@ -68,7 +68,7 @@ def measure(network: Network, horizon: int, count: int, time_limit: float, seed:
             warm.solve_fixed(keep_order(network, horizon, 2))
             times["warm"].append(warm.solve_fixed(m3.integers).solve_time)
         size = (problem.shape[0], problem.shape[1], problem.nnz, len(problem.integer))
-    med = lambda k: st.median(times[k]) if times[k] else float("nan")  # noqa: E731
+    med = lambda k: st.median(times[k]) if times[k] else float("nan")
     return ScalingRow(horizon, "+".join(ln.code for ln in network.lines), *size, med("assembly"), med("m3"), med("m4"),
                       med("cold"), med("warm"), max(times["m3"]), max(times["m4"]), count)
 

@@ -7,17 +7,18 @@ controller of the learning pipeline plugs in the same way.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from service.mpc.cost import nonlinear_cost
 from service.mpc.heuristics import keep_order
 from service.mpc.plant import Plant
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult
 from service.mpc.solve import LpSession, solve_milp
-from service.mpc.state import Decision, Integers, MpcState
+from service.mpc.state import Decision, MpcState
 from service.network.case import Network
 from service.network.demand import Demand, expected_rates, poisson_scenario
 
@@ -45,7 +46,7 @@ class EpisodeSpec:
     depot: tuple[int, ...]
 
     @classmethod
-    def draw(cls, network: Network, seed: int) -> "EpisodeSpec":
+    def draw(cls, network: Network, seed: int) -> EpisodeSpec:
         """Random start in the case's start range and depot stocks in each line's range (MODEL.md C.5)."""
         rng = np.random.default_rng([seed, 0x5EED])
         lo, hi = network.episodes["start_range"]
@@ -152,6 +153,3 @@ def applied_cost(network: Network, plant: Plant, applied: list[tuple[int, int, i
                                 ln.energy[p])
     return total
 
-
-__all__ = ["ControlOutcome", "Controller", "Episode", "EpisodeSpec", "Integers", "StepRecord", "Status",
-           "episode", "fallback", "milp_controller", "scenario"]

@@ -15,9 +15,10 @@ import highspy
 import numpy as np
 
 from service.errors import StateError
-from service.mpc.problem import HISTORY, Problem
+from service.mpc.problem import Problem
 from service.mpc.results import LineSchedule, MpcResult, Status
 from service.mpc.state import Integers
+
 
 def _quiet_first_instance() -> None:
     """HiGHS prints its banner on stdout when the first ``Highs`` of a process is made; swallow it once."""
@@ -152,5 +153,3 @@ class HighsModel:
         ints = integers if integers is not None else Integers(tuple(units_all), tuple(order_all))
         return tuple(lines), ints
 
-
-__all__ = ["HighsModel", "HISTORY"]

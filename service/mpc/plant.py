@@ -35,8 +35,8 @@ class LineRecord:
     applied: np.ndarray  # bool, decided by a controller (False for the initial timetable)
 
     @classmethod
-    def empty(cls, P: int, J: int) -> "LineRecord":
-        nan = lambda extra=0: np.full((P, J + extra), np.nan)  # noqa: E731
+    def empty(cls, P: int, J: int) -> LineRecord:
+        nan = lambda extra=0: np.full((P, J + extra), np.nan)
         return cls(nan(), nan(), nan(), np.zeros((P, J), int), nan(1), nan(), nan(), nan(), nan(), nan(1),
                    np.zeros((P, J), bool))
 
@@ -89,7 +89,7 @@ class Plant:
             rec = self.records[m]
             first = net.window_start(m, self.s0)
             h = first[:, None] + np.arange(HISTORY)[None, :]
-            take = lambda a: np.take_along_axis(a, h, axis=1)  # noqa: E731
+            take = lambda a: np.take_along_axis(a, h, axis=1)
             P = ln.platforms
             plan_j = first + horizon
             lines.append(LineState(

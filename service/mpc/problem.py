@@ -141,164 +141,180 @@ def compositions(line: Line, units_hist: np.ndarray, N: int) -> tuple[np.ndarray
     return comp_col, np.where(comp_col < 0, known, 0).astype(int)
 
 
-def build_problem(network: Network, state: MpcState) -> Problem:
-    """Assemble the joint MILP of all lines for ``state`` (the state is assumed validated)."""
-    ops, tt, w = network.operations, network.timetable, network.cost
-    N, K = state.horizon, state.horizon - HISTORY
-    T = tt.interval
-    t_ref = tt.first_departure + T * state.s0
-    b = _Builder()
-    cost_terms: list[tuple[np.ndarray, np.ndarray]] = []
-    offset = 0.0
-    layouts: list[LineLayout] = []
-    ctx = []
-    rho_arr = lambda ls: np.asarray(ls.rates, float)  # noqa: E731
+def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref: float) -> tuple[LineLayout, np.ndarray]:
+    """Columns of line ``m`` with their bounds (history fixed); returns the layout and planned departures."""
+    ops, tt = network.operations, network.timetable
+    ln, ls = network.lines[m], state.lines[m]
+    N, K, T = state.horizon, state.horizon - HISTORY, tt.interval
     k_all = np.arange(N)
     free = k_all >= HISTORY
-    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
-        P = ln.platforms
-        first = network.window_start(m, state.s0)
-        dpre = tt.first_departure + T * (first[:, None] + k_all[None, :]) + ln.offset[:, None] - t_ref  # [P, N]
-        dpre_next = dpre + T
-        hist = lambda a: np.where(free[None, :], np.nan, np.pad(np.asarray(a, float), ((0, 0), (0, N - HISTORY))))  # noqa: E731
+    P = ln.platforms
+    first = network.window_start(m, state.s0)
+    dpre = tt.first_departure + T * (first[:, None] + k_all[None, :]) + ln.offset[:, None] - t_ref  # [P, N]
+    dpre_next = dpre + T
+    hist = lambda a: np.where(free[None, :], np.nan, np.pad(np.asarray(a, float), ((0, 0), (0, N - HISTORY))))
 
-        def bounds(lo, hi, history_value):
-            hv = hist(history_value)
-            return np.where(np.isnan(hv), lo, hv), np.where(np.isnan(hv), hi, hv)
+    def bounds(lo, hi, history_value):
+        hv = hist(history_value)
+        return np.where(np.isnan(hv), lo, hv), np.where(np.isnan(hv), hi, hv)
 
-        d_hi = dpre_next - EPS
-        d_hi[:, N - 1] = np.minimum(d_hi[:, N - 1], ls.planned_arrival[:, 0] - t_ref - ops.headway_min)
-        cols = {}
-        cols["d"] = b.columns((P, N), *bounds(dpre, d_hi, ls.departure - t_ref))
-        cols["a"] = b.columns((P, N), *bounds(-INF, INF, ls.arrival - t_ref))
-        rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
-        rmax = np.broadcast_to(ln.running_max[:, None], (P, N))
-        cols["r"] = b.columns((P, N), *bounds(rmin, rmax, ls.running))
-        n_lo = np.where(k_all[None, :] <= HISTORY, -INF, 0.0) * np.ones((P, 1))
-        n_val = np.full((P, HISTORY), np.nan)
-        n_val[:, 0] = ls.waiting
-        n_lo, n_hi = np.where(np.isnan(hist(n_val)), n_lo, hist(n_val)), np.where(np.isnan(hist(n_val)), INF, hist(n_val))
-        cols["n"] = b.columns((P, N), n_lo, n_hi)
-        cols["nb"] = b.columns((P, N), *bounds(-INF, INF, np.zeros((P, HISTORY))))
-        open_except = lambda p: np.where(np.arange(P)[:, None] == p, 0.0, INF)  # noqa: E731
-        cols["dep"] = b.columns((P, N), *bounds(0.0, open_except(P - 1), ls.boarded))  # nobody boards into the depot
-        cols["arr"] = b.columns((P, N), *bounds(0.0, open_except(0), ls.arrived))  # trains come empty from the depot
-        links = [t for t in network.transfers if t.line == m]
-        tr_open = np.zeros((P, 1))
-        tr_open[[t.platform for t in links]] = 1.0
-        cols["tr"] = b.columns((P, N), *bounds(0.0, np.where(tr_open > 0, INF, 0.0), ls.transferred))
-        units = b.columns((K,), ops.units_min, ops.units_max)
-        C = len(ln.return_lag)
-        order = b.columns((K, C), 0.0, 1.0)
-        comp_col, comp_const = compositions(ln, np.asarray(ls.units), N)
-        ret = (k_all[HISTORY:, None] - np.asarray(ln.return_lag)[None, :] + ln.window_shift[P - 1])  # [K, C]
-        layouts.append(LineLayout(cols, units, order, first, comp_col, comp_const, ret))
-        ctx.append((dpre, rho_arr(ls), links))
+    d_hi = dpre_next - EPS
+    d_hi[:, N - 1] = np.minimum(d_hi[:, N - 1], ls.planned_arrival[:, 0] - t_ref - ops.headway_min)
+    cols = {}
+    cols["d"] = b.columns((P, N), *bounds(dpre, d_hi, ls.departure - t_ref))
+    cols["a"] = b.columns((P, N), *bounds(-INF, INF, ls.arrival - t_ref))
+    rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
+    rmax = np.broadcast_to(ln.running_max[:, None], (P, N))
+    cols["r"] = b.columns((P, N), *bounds(rmin, rmax, ls.running))
+    # n(0) is measured; n(1), n(2) follow from the history equations and get no lower bound (see docs/mpc.md).
+    n_lo = np.broadcast_to(np.where(k_all <= HISTORY, -INF, 0.0), (P, N))
+    n_hist = np.column_stack([ls.waiting, np.full(P, np.nan)])
+    cols["n"] = b.columns((P, N), *bounds(n_lo, INF, n_hist))
+    cols["nb"] = b.columns((P, N), *bounds(-INF, INF, np.zeros((P, HISTORY))))
+    open_except = lambda p: np.where(np.arange(P)[:, None] == p, 0.0, INF)
+    cols["dep"] = b.columns((P, N), *bounds(0.0, open_except(P - 1), ls.boarded))  # nobody boards into the depot
+    cols["arr"] = b.columns((P, N), *bounds(0.0, open_except(0), ls.arrived))  # trains come empty from the depot
+    receiving = np.isin(np.arange(P), [t.platform for t in network.transfers if t.line == m])[:, None]
+    cols["tr"] = b.columns((P, N), *bounds(0.0, np.where(receiving, INF, 0.0), ls.transferred))
+    units = b.columns((K,), ops.units_min, ops.units_max)
+    order = b.columns((K, len(ln.return_lag)), 0.0, 1.0)
+    comp_col, comp_const = compositions(ln, np.asarray(ls.units), N)
+    ret = (k_all[HISTORY:, None] - np.asarray(ln.return_lag)[None, :] + ln.window_shift[P - 1])  # [K, C]
+    return LineLayout(cols, units, order, first, comp_col, comp_const, ret), dpre
+
+
+def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: list[LineLayout], dpre: np.ndarray,
+               lo_flat: np.ndarray, hi_flat: np.ndarray, t_ref: float) -> tuple[list, float]:
+    """Constraint rows of line ``m``; returns its cost terms ``(columns, coefficients)`` and constant cost."""
+    ops, w = network.operations, network.cost
+    ln, ls = network.lines[m], state.lines[m]
+    N, K, T = state.horizon, state.horizon - HISTORY, network.timetable.interval
+    cost_terms: list[tuple[np.ndarray, np.ndarray]] = []
+    offset = 0.0
+    P = ln.platforms
+    lay = layouts[m]
+    rho = np.asarray(ls.rates, float)  # [P, N+1]
+    links = [t for t in network.transfers if t.line == m]
+    units, order, comp_col, comp_const, ret = lay.units, lay.order, lay.comp_col, lay.comp_const, lay.return_index
+    C = len(ln.return_lag)
+    d, a, r, n, nb, dep, arr, tr = (lay.blocks[x] for x in BLOCKS)
+    F = (slice(None), slice(HISTORY, None))  # free services on every platform
+
+    # Dwell d - a >= tau_min and headway a(k+1) - d(k) >= h_min.
+    b.block([(d[F], 1), (a[F], -1)], np.full(P * K, ops.dwell_min), INF)
+    b.block([(a[:, HISTORY:], 1), (d[:, HISTORY - 1 : -1], -1)], np.full(P * K, ops.headway_min), INF)
+    # Arrival propagation: a_p(k) = d_{p-1}(k - delta_p) + r_{p-1}(k - delta_p), and terminal coupling
+    # of runs that leave the window downstream: d_{p-1} + r_{p-1} = planned arrival at p.
+    pp, kk = np.nonzero(np.ones((P - 1, K), bool))
+    pp, kk = pp + 1, kk + HISTORY
+    up = kk - ln.delta[pp]
+    b.block([(a[pp, kk], 1), (d[pp - 1, up], -1), (r[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
+    cp = np.repeat(np.arange(1, P), ln.delta[1:])
+    ck = N + (np.arange(cp.size) - np.repeat(np.cumsum(ln.delta[1:]) - ln.delta[1:], ln.delta[1:]))
+    plan = ls.planned_arrival[cp, ck - N] - t_ref
+    b.block([(d[cp - 1, ck - ln.delta[cp]], 1), (r[cp - 1, ck - ln.delta[cp]], 1)], plan, plan)
+    # Passengers: accumulation n(k+1) = n(k) + rho(k+1) T + tr(k) - dep(k), k = 0..N-2.
+    inflow = rho[:, 1:N] * T
+    b.block([(n[:, 1:], 1), (n[:, :-1], -1), (dep[:, :-1], 1), (tr[:, :-1], -1)], inflow, inflow)
+    # Waiting just before departure: nb = n + rho(k+1) (d - d_pre) + tr.
+    rk = rho[:, HISTORY + 1 : N + 1]
+    rhs = -rk * dpre[F]
+    b.block([(nb[F], 1), (n[F], -1), (d[F], -rk), (tr[F], -1)], rhs, rhs)
+    # Boarding: dep <= nb and dep <= C_max * units of the run (constant or the origin decision).
+    b.block([(dep[F], 1), (nb[F], -1)], np.full(P * K, -INF), 0.0)
+    cc, kc = comp_col[F], comp_const[F]
+    var = cc >= 0
+    dcap = dep[F][: P - 1]
+    var_ = var[: P - 1]
+    b.block([(dcap[var_], 1), (units[cc[: P - 1][var_]], -ops.unit_capacity)], np.full(var_.sum(), -INF), 0.0)
+    b.block([(dcap[~var_], 1)], np.full((~var_).sum(), -INF), ops.unit_capacity * kc[: P - 1][~var_])
+    # Section flow: arr_p(k) = dep_{p-1}(k - delta_p).
+    b.block([(arr[pp, kk], 1), (dep[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
+    # Transfers: tr_p(k) = theta * sum of arrivals at the source platforms, window_lag services earlier.
+    for p in sorted({t.platform for t in links}):
+        src = [t for t in links if t.platform == p]
+        kf = np.arange(HISTORY, N)
+        terms = [(tr[p, kf], 1)]
+        for t in src:
+            terms.append((layouts[t.src_line].blocks["arr"][t.src_platform, kf + t.window_lag],
+                          -ops.transfer_ratio))
+        b.block(terms, np.zeros(K), 0.0)
+
+    # Cost over the free services: w1 T (w3 n + nb - dep) + w2 E_p units.
+    cost_terms += [(n[F], w.w1 * w.w3 * T), (nb[F], w.w1 * T), (dep[F], -w.w1 * T)]
+    e = np.broadcast_to(ln.energy[:, None], cc.shape) * w.w2
+    cost_terms.append((units[cc[var]], e[var]))
+    offset += float((e[~var] * kc[~var]).sum())
+
+    # Rolling stock: depot return indicators (big-M), FIFO order, inventory.
+    dP = d[P - 1]
+    fK = np.repeat(np.arange(K), C)
+    i_ret = ret.ravel()
+    dcol0 = d[0, fK + HISTORY]
+    dPcol = dP[i_ret]
+    M1 = hi_flat[dPcol] - lo_flat[dcol0] + ops.t_roll
+    M2 = hi_flat[dcol0] - lo_flat[dPcol] - ops.t_roll + EPS
+    oc = order.ravel()
+    b.block([(dPcol, 1), (dcol0, -1), (oc, M1)], np.full(oc.size, -INF), M1 - ops.t_roll)
+    b.block([(dPcol, 1), (dcol0, -1), (oc, M2)], np.full(oc.size, EPS - ops.t_roll), INF)
+    if C > 1:
+        b.block([(order[:, 1:], 1), (order[:, :-1], -1)], np.full(K * (C - 1), -INF), 0.0)
+    lags = list(ln.return_lag)
+    for c, lag in enumerate(lags):
+        if lag - 1 in lags:  # candidate c at f was candidate c' at f - 1 (same returning run)
+            c2 = lags.index(lag - 1)
+            b.block([(order[:-1, c2], 1), (order[1:, c], -1)], np.full(K - 1, -INF), 0.0)
+    # Inventory: sum_{f' <= f} units[f'] - returned(f) <= D, returned = certain runs + sum_c order * units.
+    ff, gg = np.tril_indices(K)
+    terms_r, terms_c, terms_v = [ff], [units[gg]], [np.ones(ff.size)]
+    rhs = np.full(K, float(ls.depot))
+    # Runs certainly back: local services 0 .. ret[f, 0] - 1 at P-1.
+    rf, ri = np.nonzero(np.arange(N)[None, :] < ret[:, :1])
+    rc, rk2 = comp_col[P - 1, ri], comp_const[P - 1, ri]
+    terms_r.append(rf[rc >= 0]), terms_c.append(units[rc[rc >= 0]]), terms_v.append(-np.ones((rc >= 0).sum()))
+    np.add.at(rhs, rf[rc < 0], rk2[rc < 0])
+    # Candidates: order * units, linearised with z where the returning run's units are a decision.
+    gc, gk = comp_col[P - 1, i_ret], comp_const[P - 1, i_ret]
+    kn = gc < 0
+    terms_r.append(fK[kn]), terms_c.append(oc[kn]), terms_v.append(-gk[kn].astype(float))
+    if (~kn).any():
+        z = b.columns(((~kn).sum(),), 0.0, ops.units_max)
+        xi, lu = oc[~kn], units[gc[~kn]]
+        L, U = ops.units_min, ops.units_max
+        nz = z.size
+        b.block([(z, 1), (xi, -U)], np.full(nz, -INF), 0.0)
+        b.block([(z, 1), (xi, -L)], np.zeros(nz), INF)
+        b.block([(z, 1), (lu, -1), (xi, -L)], np.full(nz, -INF), -L)
+        b.block([(z, 1), (lu, -1), (xi, -U)], np.full(nz, -U), INF)
+        terms_r.append(fK[~kn]), terms_c.append(z), terms_v.append(-np.ones(nz))
+    row0 = b.nrow
+    b.rows += [row0 + x for x in terms_r]
+    b.cols += terms_c
+    b.vals += terms_v
+    b.rlo.append(np.full(K, -INF))
+    b.rhi.append(rhs)
+    b.nrow += K
+    return cost_terms, offset
+
+
+def build_problem(network: Network, state: MpcState) -> Problem:
+    """Assemble the joint MILP of all lines for ``state`` (the state is assumed validated).
+
+    Columns of every line come first, so that transfer rows can reference another line's arrivals.
+    """
+    t_ref = network.timetable.first_departure + network.timetable.interval * state.s0
+    b = _Builder()
+    layouts, dpres = [], []
+    for m in range(len(network.lines)):
+        layout, dpre = _line_columns(b, network, m, state, t_ref)
+        layouts.append(layout)
+        dpres.append(dpre)
     lo_flat, hi_flat = np.concatenate(b.lower), np.concatenate(b.upper)
-    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
-        P = ln.platforms
-        lay = layouts[m]
-        dpre, rho, links = ctx[m]
-        cols, units, order, comp_col, comp_const, ret = lay.blocks, lay.units, lay.order, lay.comp_col, lay.comp_const, lay.return_index
-        C = len(ln.return_lag)
-        d, a, r, n, nb, dep, arr, tr = (cols[x] for x in BLOCKS)
-        F = (slice(None), slice(HISTORY, None))  # free services on every platform
-
-        # Dwell d - a >= tau_min and headway a(k+1) - d(k) >= h_min.
-        b.block([(d[F], 1), (a[F], -1)], np.full(P * K, ops.dwell_min), INF)
-        b.block([(a[:, HISTORY:], 1), (d[:, HISTORY - 1 : -1], -1)], np.full(P * K, ops.headway_min), INF)
-        # Arrival propagation: a_p(k) = d_{p-1}(k - delta_p) + r_{p-1}(k - delta_p), and terminal coupling
-        # of runs that leave the window downstream: d_{p-1} + r_{p-1} = planned arrival at p.
-        pp, kk = np.nonzero(np.ones((P - 1, K), bool))
-        pp, kk = pp + 1, kk + HISTORY
-        up = kk - ln.delta[pp]
-        b.block([(a[pp, kk], 1), (d[pp - 1, up], -1), (r[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
-        cp = np.repeat(np.arange(1, P), ln.delta[1:])
-        ck = N + (np.arange(cp.size) - np.repeat(np.cumsum(ln.delta[1:]) - ln.delta[1:], ln.delta[1:]))
-        plan = ls.planned_arrival[cp, ck - N] - t_ref
-        b.block([(d[cp - 1, ck - ln.delta[cp]], 1), (r[cp - 1, ck - ln.delta[cp]], 1)], plan, plan)
-        # Passengers: accumulation n(k+1) = n(k) + rho(k+1) T + tr(k) - dep(k), k = 0..N-2.
-        inflow = rho[:, 1:N] * T
-        b.block([(n[:, 1:], 1), (n[:, :-1], -1), (dep[:, :-1], 1), (tr[:, :-1], -1)], inflow, inflow)
-        # Waiting just before departure: nb = n + rho(k+1) (d - d_pre) + tr.
-        rk = rho[:, HISTORY + 1 : N + 1]
-        rhs = -rk * dpre[F]
-        b.block([(nb[F], 1), (n[F], -1), (d[F], -rk), (tr[F], -1)], rhs, rhs)
-        # Boarding: dep <= nb and dep <= C_max * units of the run (constant or the origin decision).
-        b.block([(dep[F], 1), (nb[F], -1)], np.full(P * K, -INF), 0.0)
-        cc, kc = comp_col[F], comp_const[F]
-        var = cc >= 0
-        dcap = dep[F][: P - 1]
-        var_ = var[: P - 1]
-        b.block([(dcap[var_], 1), (units[cc[: P - 1][var_]], -ops.unit_capacity)], np.full(var_.sum(), -INF), 0.0)
-        b.block([(dcap[~var_], 1)], np.full((~var_).sum(), -INF), ops.unit_capacity * kc[: P - 1][~var_])
-        # Section flow: arr_p(k) = dep_{p-1}(k - delta_p).
-        b.block([(arr[pp, kk], 1), (dep[pp - 1, up], -1)], np.zeros(pp.size), 0.0)
-        # Transfers: tr_p(k) = theta * sum of arrivals at the source platforms, window_lag services earlier.
-        for p in sorted({t.platform for t in links}):
-            src = [t for t in links if t.platform == p]
-            kf = np.arange(HISTORY, N)
-            terms = [(tr[p, kf], 1)]
-            for t in src:
-                terms.append((layouts[t.src_line].blocks["arr"][t.src_platform, kf + t.window_lag],
-                              -ops.transfer_ratio))
-            b.block(terms, np.zeros(K), 0.0)
-
-        # Cost over the free services: w1 T (w3 n + nb - dep) + w2 E_p units.
-        cost_terms += [(n[F], w.w1 * w.w3 * T), (nb[F], w.w1 * T), (dep[F], -w.w1 * T)]
-        e = np.broadcast_to(ln.energy[:, None], cc.shape) * w.w2
-        cost_terms.append((units[cc[var]], e[var]))
-        offset += float((e[~var] * kc[~var]).sum())
-
-        # Rolling stock: depot return indicators (big-M), FIFO order, inventory.
-        dP = d[P - 1]
-        fK = np.repeat(np.arange(K), C)
-        i_ret = ret.ravel()
-        dcol0 = d[0, fK + HISTORY]
-        dPcol = dP[i_ret]
-        M1 = hi_flat[dPcol] - lo_flat[dcol0] + ops.t_roll
-        M2 = hi_flat[dcol0] - lo_flat[dPcol] - ops.t_roll + EPS
-        oc = order.ravel()
-        b.block([(dPcol, 1), (dcol0, -1), (oc, M1)], np.full(oc.size, -INF), M1 - ops.t_roll)
-        b.block([(dPcol, 1), (dcol0, -1), (oc, M2)], np.full(oc.size, EPS - ops.t_roll), INF)
-        if C > 1:
-            b.block([(order[:, 1:], 1), (order[:, :-1], -1)], np.full(K * (C - 1), -INF), 0.0)
-        lags = list(ln.return_lag)
-        for c, lag in enumerate(lags):
-            if lag - 1 in lags:  # candidate c at f was candidate c' at f - 1 (same returning run)
-                c2 = lags.index(lag - 1)
-                b.block([(order[:-1, c2], 1), (order[1:, c], -1)], np.full(K - 1, -INF), 0.0)
-        # Inventory: sum_{f' <= f} units[f'] - returned(f) <= D, returned = certain runs + sum_c order * units.
-        ff, gg = np.tril_indices(K)
-        terms_r, terms_c, terms_v = [ff], [units[gg]], [np.ones(ff.size)]
-        rhs = np.full(K, float(ls.depot))
-        # Runs certainly back: local services 0 .. ret[f, 0] - 1 at P-1.
-        rf, ri = np.nonzero(np.arange(N)[None, :] < ret[:, :1])
-        rc, rk2 = comp_col[P - 1, ri], comp_const[P - 1, ri]
-        terms_r.append(rf[rc >= 0]), terms_c.append(units[rc[rc >= 0]]), terms_v.append(-np.ones((rc >= 0).sum()))
-        np.add.at(rhs, rf[rc < 0], rk2[rc < 0])
-        # Candidates: order * units, linearised with z where the returning run's units are a decision.
-        gc, gk = comp_col[P - 1, i_ret], comp_const[P - 1, i_ret]
-        kn = gc < 0
-        terms_r.append(fK[kn]), terms_c.append(oc[kn]), terms_v.append(-gk[kn].astype(float))
-        if (~kn).any():
-            z = b.columns(((~kn).sum(),), 0.0, ops.units_max)
-            xi, lu = oc[~kn], units[gc[~kn]]
-            L, U = ops.units_min, ops.units_max
-            nz = z.size
-            b.block([(z, 1), (xi, -U)], np.full(nz, -INF), 0.0)
-            b.block([(z, 1), (xi, -L)], np.zeros(nz), INF)
-            b.block([(z, 1), (lu, -1), (xi, -L)], np.full(nz, -INF), -L)
-            b.block([(z, 1), (lu, -1), (xi, -U)], np.full(nz, -U), INF)
-            terms_r.append(fK[~kn]), terms_c.append(z), terms_v.append(-np.ones(nz))
-        row0 = b.nrow
-        b.rows += [row0 + x for x in terms_r]
-        b.cols += terms_c
-        b.vals += terms_v
-        b.rlo.append(np.full(K, -INF))
-        b.rhi.append(rhs)
-        b.nrow += K
-
+    cost_terms, offset = [], 0.0
+    for m in range(len(network.lines)):
+        terms, const = _line_rows(b, network, m, state, layouts, dpres[m], lo_flat, hi_flat, t_ref)
+        cost_terms += terms
+        offset += const
     col_lower, col_upper = np.concatenate(b.lower), np.concatenate(b.upper)
     cost = np.zeros(b.ncol)
     for col, coef in cost_terms:
@@ -318,5 +334,5 @@ def build_problem(network: Network, state: MpcState) -> Problem:
         integer=integer,
         layout=tuple(layouts),
         t_ref=t_ref,
-        horizon=N,
+        horizon=state.horizon,
     )

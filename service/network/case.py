@@ -224,8 +224,8 @@ def _energy(length: np.ndarray, v: float, e: dict) -> np.ndarray:
 
 def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Network:
     """Validate a parsed case document and derive every array of the model from it."""
-    pos = lambda x: x > 0  # noqa: E731
-    nonneg = lambda x: x >= 0  # noqa: E731
+    pos = lambda x: x > 0
+    nonneg = lambda x: x >= 0
     if not isinstance(raw, dict):
         raise CaseError(f"{source}: the case must be a mapping, got {type(raw).__name__}")
     tt_raw = _get(raw, "timetable", "case", dict)

@@ -87,7 +87,7 @@ def expected_rates(network: Network, files: dict[str, Path] | None = None) -> De
         cum = np.concatenate([np.zeros((ln.platforms, 1)), np.cumsum(lam * slot, axis=1)], axis=1)
         dep = network.planned_departure(m, np.arange(J + 1))  # [P, J+1]
         lo = np.concatenate([np.zeros((ln.platforms, 1)), dep[:, :-1]], axis=1)
-        cum_at = lambda t: np.stack([np.interp(t[p], grid, cum[p]) for p in range(ln.platforms)])  # noqa: E731
+        cum_at = lambda t: np.stack([np.interp(t[p], grid, cum[p]) for p in range(ln.platforms)])
         expected = cum_at(dep) - cum_at(lo)
         out.append(expected / (dep - lo))
     return Demand(tuple(out))

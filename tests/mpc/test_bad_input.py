@@ -9,7 +9,6 @@ from service.errors import StateError
 from service.mpc.checker import check_window
 from service.mpc.solve import solve_milp
 from service.mpc.state import validate_state
-
 from tests.conftest import plant_for
 
 

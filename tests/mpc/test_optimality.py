@@ -10,7 +10,6 @@ from service.mpc.cost import linear_cost
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import LpSession, solve_lp, solve_milp
 from service.mpc.state import Integers
-
 from tests.conftest import plant_for
 
 PATTERNS = [(0, 0), (1, 0), (1, 1)]
