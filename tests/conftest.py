@@ -5,6 +5,7 @@ import pytest
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
 from service.network.case import load_case
+from tests.storage_pg.pg_server import postgres_server, postgres_url  # noqa: F401  (pytest fixtures)
 
 
 @pytest.fixture(scope="session")
@@ -26,3 +27,13 @@ def plant_for(network, seed: int) -> Plant:
 @pytest.fixture(scope="session")
 def beijing_state(beijing):
     return plant_for(beijing, 7).state(40)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    """Storage and API tests run on a SQLite file and on a throwaway PostgreSQL 15 (skipped, saying why,
+    where no server can be started)."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'resched.sqlite'}"
+    pytest.importorskip("psycopg")
+    return request.getfixturevalue("postgres_url")

@@ -1,4 +1,2 @@
-"""PostgreSQL fixtures: ``postgres_server`` (one throwaway server per session) and ``postgres_url`` (a fresh
-database per test). Implementation and reuse notes in :mod:`tests.storage_pg.pg_server`."""
-
-from tests.storage_pg.pg_server import postgres_server, postgres_url  # noqa: F401  (pytest fixtures)
+"""PostgreSQL fixtures ``postgres_server`` and ``postgres_url`` live in :mod:`tests.storage_pg.pg_server` and are
+registered for the whole suite by tests/conftest.py."""

@@ -1,0 +1,121 @@
+"""The POST /reschedule use case: idempotency, state, controller, persistence, metrics. Runs in a worker thread.
+
+Order of work: the request id is looked up (a stored answer is replayed, a different body is a 409); the body
+becomes a domain state (422 naming line, field and index); the controller answers; request and decision are
+stored in one transaction (the unique request id decides races); only then is the answer returned.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from datetime import datetime
+
+from service.api.codec import invalid_state, response_body, to_state
+from service.api.problems import ProblemError
+from service.api.runtime import Runtime
+from service.api.schemas import RescheduleRequest
+from service.control.controller import ControlResult, Outcome
+from service.errors import StateError
+from service.mpc.solve import solve_milp
+from service.observability import metrics
+from service.storage.repository import NewDecision, body_hash
+
+log = logging.getLogger("resched")
+
+
+def _conflict(request_id: str) -> ProblemError:
+    return ProblemError(409, "request-id-conflict", "request_id already used with a different body",
+                        f"request_id {request_id!r} was stored with a different body; use a new id", "conflict")
+
+
+def _replay(stored: dict) -> dict:
+    return stored | {"replayed": True}
+
+
+def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[dict, ControlResult | None]:
+    """The response body of ``req`` (and the control result when computed here, for the shadow check)."""
+    t0 = time.perf_counter()
+    body = req.model_dump(mode="json")
+    digest = body_hash(body)
+    if req.request_id is not None:
+        try:
+            found = rt.repo.find_request(req.request_id, digest)
+        except Exception as exc:
+            raise _storage(exc) from exc
+        if found is not None and found.conflict:
+            raise _conflict(req.request_id)
+        if found is not None and found.response is not None:
+            metrics.requests_total.labels("ok" if found.response.get("status") == "ok" else "infeasible").inc()
+            return _replay(found.response), None
+    state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
+    t_state = time.perf_counter() - t0
+    try:
+        cr = rt.controller.decide(state)
+    except StateError as exc:
+        raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
+                              "message": str(exc)}]) from exc
+    timings = dict(cr.timings)
+    timings["reduce"] = timings.get("reduce", 0.0) + t_state
+    schedule_id = uuid.uuid4().hex
+    day = req.service_day or received_at.date()
+    response = response_body(rt.network, state, cr, schedule_id, req.request_id, day, len(rt.ensemble),
+                             timings | {"persist": None, "total": None})
+    t_p = time.perf_counter()
+    try:
+        stored = rt.repo.save(req.request_id, received_at, digest, body, NewDecision(
+            id=schedule_id, s0=state.s0, status=cr.outcome.value, source=cr.source, objective=cr.objective,
+            model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
+    except Exception as exc:
+        raise _storage(exc) from exc
+    timings["persist"] = time.perf_counter() - t_p
+    timings["total"] = time.perf_counter() - t0
+    if stored.conflict:
+        raise _conflict(req.request_id)
+    if stored.decision_id != schedule_id:  # a concurrent duplicate was stored first: answer with it
+        metrics.requests_total.labels("ok" if stored.response.get("status") == "ok" else "infeasible").inc()
+        return _replay(stored.response), None
+    _observe(cr, timings)
+    response["timings"] = {k: round(float(v), 6) for k, v in timings.items()}
+    return response, cr
+
+
+def _storage(exc: Exception) -> ProblemError:
+    log.error("storage failed: %s", exc)
+    return ProblemError(503, "storage-unavailable", "The database is not available",
+                        "the decision could not be stored and is therefore not served; retry", "error",
+                        {"Retry-After": "1"})
+
+
+def _observe(cr: ControlResult, timings: dict) -> None:
+    ok = cr.outcome == Outcome.OK
+    metrics.requests_total.labels("ok" if ok else "infeasible").inc()
+    for stage, v in timings.items():
+        metrics.stage_seconds.labels(stage).observe(v)
+    metrics.ensemble_attempts.observe(cr.networks_tried)
+    for a in cr.attempts:
+        if a.source != "infer" and a.source != "fallback:milp":
+            metrics.lp_iterations.observe(a.iterations)
+    if ok:
+        metrics.decisions_total.labels(cr.source).inc()
+        metrics.last_decision_timestamp.set(time.time())
+
+
+def shadow_check(rt: Runtime, schedule_id: str, req: RescheduleRequest, served: float) -> None:
+    """Solve the MILP of the same state (time-limited) and store and export the served decision's gap to it."""
+    try:
+        state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
+        res = solve_milp(rt.network, state, rt.settings.shadow_time_limit_s, rt.settings.shadow_mip_gap,
+                         rt.settings.highs_threads)
+        if res.objective is None:
+            rt.repo.set_shadow(schedule_id, None, None)
+            return
+        gap = (served - res.objective) / max(abs(res.objective), 1e-9)
+        rt.repo.set_shadow(schedule_id, res.objective, gap)
+        metrics.shadow_gap.observe(max(gap, 0.0))
+        metrics.shadow_gap_last.set(gap)
+    except Exception as exc:  # noqa: BLE001 - the drift monitor must never affect serving
+        log.warning("shadow check of %s failed: %s", schedule_id, exc)
+    finally:
+        rt.shadow_slot.release()

@@ -1,0 +1,149 @@
+"""The routes: each parses, calls one function and shapes the response."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+from datetime import datetime, timezone
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import JSONResponse, Response
+from starlette.background import BackgroundTask
+
+from service.api import reschedule as usecase
+from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
+from service.api.problems import MEDIA_TYPE, ProblemError
+from service.api.runtime import ModelState, Runtime
+from service.api.schemas import RescheduleRequest, RescheduleResponse
+from service.api.svg import diagram
+from service.api.version import API_VERSION
+from service.control.controller import Outcome
+from service.mpc.state import HISTORY
+from service.observability import metrics
+
+router = APIRouter()
+ID = re.compile(r"^[0-9a-f]{32}$")
+PROBLEM = {"content": {MEDIA_TYPE: {}}, "description": "problem details (RFC 9457)"}
+
+
+def _not_ready(rt: Runtime) -> ProblemError:
+    why = f"models are {rt.state.value}" + (f": {rt.error}" if rt.error else "")
+    return ProblemError(503, "not-ready", "The service is not ready", why + "; poll GET /readyz", "error",
+                        {"Retry-After": "1"})
+
+
+def admit(rt: RuntimeDep) -> None:
+    """Refuse at once (before the body is parsed) when every control worker is busy."""
+    if rt.inflight >= rt.settings.max_concurrency:
+        raise ProblemError(429, "overloaded", "Too many requests in flight",
+                           f"{rt.inflight} control calls are running (limit {rt.settings.max_concurrency}); retry",
+                           "overloaded", {"Retry-After": "1"})
+
+
+@router.post("/reschedule", dependencies=[WriteAuth, Depends(admit)], response_model=None, tags=["control"],
+             responses={200: {"model": RescheduleResponse, "description": "a schedule (status ok), or none with the "
+                              "reason (status infeasible or budget_exhausted)"},
+                        401: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM, 429: PROBLEM, 503: PROBLEM})
+async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> JSONResponse:
+    """Reschedule the network from this state: the decision to apply now and the whole window."""
+    if rt.state != ModelState.READY or rt.controller is None:
+        raise _not_ready(rt)
+    admit(rt)
+    rt.inflight += 1
+    try:
+        loop = asyncio.get_running_loop()
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc))
+    finally:
+        rt.inflight -= 1
+    task = None
+    if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
+            and rt.shadow_slot.acquire(blocking=False)):
+        def submit():
+            try:
+                rt.shadow_executor.submit(usecase.shadow_check, rt, body["schedule_id"], req, cr.objective)
+            except RuntimeError:  # shutting down
+                rt.shadow_slot.release()
+        task = BackgroundTask(submit)
+    return JSONResponse(body, background=task)
+
+
+def _stored(rt: Runtime, schedule_id: str) -> dict:
+    body = rt.repo.get_decision(schedule_id) if ID.match(schedule_id) else None
+    if body is None:
+        raise ProblemError(404, "not-found", "No such schedule", f"no schedule {schedule_id!r}")
+    return body
+
+
+@router.get("/schedules/{schedule_id}", dependencies=[ReadAuth], response_model=None, tags=["control"],
+            responses={200: {"model": RescheduleResponse}, 404: PROBLEM})
+def get_schedule(schedule_id: str, rt: RuntimeDep) -> JSONResponse:
+    """A stored answer, as it was served (timings of persist and total are null in the stored copy)."""
+    return JSONResponse(_stored(rt, schedule_id))
+
+
+@router.get("/schedules/{schedule_id}/diagram.svg", dependencies=[ReadAuth], tags=["control"],
+            response_class=Response, responses={200: {"content": {"image/svg+xml": {}}}, 404: PROBLEM})
+def get_diagram(schedule_id: str, rt: RuntimeDep) -> Response:
+    """Time-distance diagram of a stored schedule."""
+    body = _stored(rt, schedule_id)
+    return Response(diagram(rt.network, body), media_type="image/svg+xml")
+
+
+@router.get("/network", dependencies=[ReadAuth], tags=["reference"])
+def get_network(rt: RuntimeDep) -> dict:
+    """The case: lines, stations, platforms, N_p and the array shapes a client must send."""
+    net, N = rt.network, rt.settings.horizon
+    ops, tt = net.operations, net.timetable
+    lines = []
+    for ln in net.lines:
+        P = ln.platforms
+        lines.append({
+            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
+                                                           zip(ln.station_codes, ln.station_names)],
+            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
+            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
+            "return_lag": list(ln.return_lag),
+            "shapes": {f: [P, HISTORY] for f in ("departure", "arrival", "running", "units", "boarded", "arrived",
+                                                  "transferred", "planned_arrival")}
+                      | {"waiting": [P], "rates": [P, N + 1], "depot": []},
+        })
+    return {"api_version": API_VERSION, "name": net.name, "digest": net.digest, "horizon": N, "history": HISTORY,
+            "lines": lines,
+            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
+                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
+            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
+            "transfers": [{"line": net.lines[t.line].code, "platform": t.platform,
+                           "from_line": net.lines[t.src_line].code, "from_platform": t.src_platform}
+                          for t in net.transfers]}
+
+
+@router.get("/models", dependencies=[ReadAuth], tags=["reference"])
+def get_models(rt: RuntimeDep) -> dict:
+    """The ensemble: lifecycle state, version, size and manifest. Size 0: every request uses the fallback ladder."""
+    ens = rt.ensemble
+    return {"api_version": API_VERSION, "state": rt.state.value, "error": rt.error, "version": ens.version,
+            "size": len(ens), "empty": len(ens) == 0, "reason": getattr(ens, "reason", None),
+            "models_dir": str(rt.settings.models_dir), "manifest": ens.manifest}
+
+
+@router.get("/healthz", tags=["operations"])
+def healthz() -> dict:
+    """The process is alive (says nothing about models or the database)."""
+    return {"api_version": API_VERSION, "status": "alive"}
+
+
+@router.get("/readyz", tags=["operations"], responses={503: {"description": "not ready"}})
+def readyz(rt: RuntimeDep) -> JSONResponse:
+    """Ready: models loaded and warmed by one real solve, and the database reachable."""
+    db = rt.db_ok()
+    ok = rt.state == ModelState.READY and db
+    metrics.ready.set(1 if ok else 0)
+    return JSONResponse({"api_version": API_VERSION, "ready": ok, "models": rt.state.value, "database": db,
+                         "error": rt.error}, status_code=200 if ok else 503)
+
+
+@router.get("/metrics", tags=["operations"], response_class=Response)
+def get_metrics(request: Request) -> Response:
+    """Prometheus text exposition."""
+    data, ctype = metrics.exposition()
+    return Response(data, media_type=ctype)

@@ -1,0 +1,155 @@
+"""Request and response bodies of the API (pydantic v2). Shapes that depend on the network are checked in codec.
+
+Axes: ``P`` directional platforms of the line (outbound ``p = 0..S-1`` from the depot terminal, inbound
+``p = S..P-1`` back, see ``GET /network``); ``h`` the two history services (local ``k = 0, 1``) at each
+platform; ``N`` the horizon (services per platform in the window). Times in seconds from the case's time
+origin (``GET /network``: ``timetable.time_origin``), passengers in passengers, rates in passengers per second.
+"""
+
+from __future__ import annotations
+
+from datetime import date
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+MAX_TIME = 864_000.0  # s: ten days after the time origin bounds every time a client may send
+MAX_PAX = 1_000_000.0
+MAX_RATE = 1_000.0  # pax/s at one platform
+
+Time = Annotated[float, Field(ge=0, le=MAX_TIME, allow_inf_nan=False)]
+Duration = Annotated[float, Field(ge=0, le=MAX_TIME, allow_inf_nan=False)]
+Pax = Annotated[float, Field(ge=0, le=MAX_PAX, allow_inf_nan=False)]
+Rate = Annotated[float, Field(ge=0, le=MAX_RATE, allow_inf_nan=False)]
+Units = Annotated[int, Field(ge=0, le=64)]
+
+
+def _pair(t):
+    return Annotated[list[t], Field(min_length=2, max_length=2)]
+
+
+class LineStateIn(BaseModel):
+    """One line at the window start: the two history services at every platform, waiting passengers, forecast."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    line: str = Field(description="line code as in GET /network (e.g. LC, L13, L8)", max_length=32)
+    departure: list[_pair(Time)] = Field(
+        description="realised departures of the two history services (s from the time origin); axes [P, 2]: "
+                    "platform p, history service h = 0 (older), 1 (latest); increasing along h")
+    arrival: list[_pair(Time)] = Field(
+        description="realised arrivals of the history services (s); axes [P, 2]; arrival <= departure")
+    running: list[_pair(Duration)] = Field(
+        description="running time from platform p to p+1 of the history services (s; 0 at p = P-1); axes [P, 2]")
+    units: list[_pair(Units)] = Field(
+        description="composition of the history services (units per train); axes [P, 2]; "
+                    "within the case's units range except at p = P-1")
+    boarded: list[_pair(Pax)] = Field(description="passengers boarded at departure (pax); axes [P, 2]")
+    arrived: list[_pair(Pax)] = Field(description="passengers on board arriving from p-1 (pax); axes [P, 2]")
+    transferred: list[_pair(Pax)] = Field(description="passengers transferring in from other lines (pax); axes [P, 2]")
+    waiting: list[Pax] = Field(
+        description="passengers waiting at the scheduled departure of local service 0 (pax); axes [P]")
+    planned_arrival: list[_pair(Time)] = Field(
+        description="planned arrivals of local services N and N+1 (s), the terminal coupling; axes [P, 2]; increasing")
+    depot: int = Field(ge=0, le=10_000,
+                       description="units available to the window: in the depot or due back from window runs (units)")
+    rates: list[list[Rate]] | None = Field(
+        None, description="forecast passenger arrival rates (pax/s) before local services k = 0..N; axes [P, N+1]; "
+                          "absent: the expected rates of the case's built-in demand profile")
+
+
+class RescheduleRequest(BaseModel):
+    """The network state at one control step (every line) and optional idempotency key and service day."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    request_id: str | None = Field(
+        None, min_length=1, max_length=128, pattern=r"^[A-Za-z0-9._:\-]+$",
+        description="idempotency key: the same id with the same body returns the stored answer; "
+                    "with a different body it is a 409")
+    s0: int = Field(ge=0, le=100_000, description="global service index of local service 0 at platform 0 of every line")
+    horizon: int | None = Field(None, description="N, services per platform in the window; must equal the server's "
+                                                  "(GET /network: horizon); absent: the server's")
+    service_day: date | None = Field(None, description="date of the service day for the ISO times in the answer; "
+                                                       "absent: the UTC date the request is received")
+    lines: list[LineStateIn] = Field(min_length=1, max_length=64,
+                                     description="one entry per line of the network, any order, each once")
+
+
+# ------------------------------------------------------------------------------------------------ responses
+
+
+class AttemptOut(BaseModel):
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
+    status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
+    time_s: float = Field(description="wall time of the attempt (s)")
+    iterations: int = Field(description="simplex iterations")
+    objective: float | None = Field(description="objective of a feasible attempt (linear cost index)")
+
+
+class Provenance(BaseModel):
+    source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>; null without a schedule")
+    rank: int | None = Field(description="rank of the winning ensemble member, null for a fallback")
+    networks_tried: int = Field(description="ensemble members whose LP was solved")
+    ensemble_size: int
+    attempts: list[AttemptOut]
+    model_version: str
+
+
+class Timings(BaseModel):
+    reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
+    infer: float = Field(description="ensemble inference (s)")
+    solve: float = Field(description="every LP/MILP attempt (s)")
+    persist: float | None = Field(None, description="storing request and decision (s); null in a stored copy")
+    total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")
+
+
+class LineDecision(BaseModel):
+    line: str
+    departure: list[float] = Field(description="departure of the new service to apply now (s); axes [P]")
+    departure_iso: list[str] = Field(description="the same as local ISO 8601 times of the service day; axes [P]")
+    arrival: list[float] = Field(description="arrival (s); axes [P]")
+    running: list[float] = Field(description="running time to p+1 (s); axes [P]")
+    units: int = Field(description="composition of the new service leaving platform 0 (units)")
+
+
+class LineScheduleOut(BaseModel):
+    line: str
+    first_service: list[int] = Field(description="global service index of local service 0 per platform; axes [P]")
+    departure: list[list[float]] = Field(description="rescheduled departures (s); axes [P, N]")
+    arrival: list[list[float]] = Field(description="rescheduled arrivals (s); axes [P, N]")
+    departure_iso: list[list[str]] = Field(description="departures as local ISO times; axes [P, N]")
+    arrival_iso: list[list[str]] = Field(description="arrivals as local ISO times; axes [P, N]")
+    units: list[list[int]] = Field(description="composition of the run serving (p, k) (units); axes [P, N]")
+    free_units: list[int] = Field(description="origin composition of the free services k = 2..N-1 (units); axes [N-2]")
+    order: list[list[int]] = Field(description="train-order bits of the depot-return candidates (earliest run "
+                                               "first) of the free services; axes [N-2, C]")
+
+
+class Decision(BaseModel):
+    lines: list[LineDecision]
+
+
+class Schedule(BaseModel):
+    lines: list[LineScheduleOut]
+
+
+class RescheduleResponse(BaseModel):
+    api_version: str
+    schedule_id: str
+    request_id: str | None
+    status: str = Field(description="ok (a schedule), infeasible (no schedule satisfies the constraints) or "
+                                    "budget_exhausted (none found within the time budget)")
+    reason: str | None = Field(description="why there is no schedule; null when status is ok")
+    s0: int
+    horizon: int
+    state_time: float = Field(description="latest history departure of the state (s from the time origin)")
+    state_time_iso: str
+    service_day: date
+    objective: float | None = Field(description="linear cost index of the schedule (the MPC objective)")
+    model_version: str
+    provenance: Provenance
+    timings: Timings
+    decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
+    schedule: Schedule | None = Field(description="the whole rescheduled window")
+    replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")

@@ -1,0 +1,49 @@
+"""The persisted records: every reschedule request and the decision answered to it (SQLAlchemy 2 typed ORM).
+
+The schema is owned by the Alembic migrations in ``migrations/``; keep both in step.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class RequestRecord(Base):
+    """A received POST /reschedule body. ``request_id`` is the client's idempotency key (unique when given)."""
+
+    __tablename__ = "requests"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    request_id: Mapped[str | None] = mapped_column(String(128), unique=True, nullable=True)
+    received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    body_sha256: Mapped[str] = mapped_column(String(64), index=True)
+    body: Mapped[dict] = mapped_column(JSON)
+    decision: Mapped["DecisionRecord | None"] = relationship(back_populates="request", uselist=False)
+
+
+class DecisionRecord(Base):
+    """The answer to one request. ``response`` is the full response body as served (without timings of persist)."""
+
+    __tablename__ = "decisions"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)  # the schedule id (uuid4 hex)
+    request_pk: Mapped[int] = mapped_column(ForeignKey("requests.id", ondelete="CASCADE"), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), index=True)
+    s0: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(32))
+    source: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    objective: Mapped[float | None] = mapped_column(Float, nullable=True)
+    model_version: Mapped[str] = mapped_column(String(128))
+    provenance: Mapped[dict] = mapped_column(JSON)
+    timings: Mapped[dict] = mapped_column(JSON)
+    response: Mapped[dict] = mapped_column(JSON)
+    shadow_objective: Mapped[float | None] = mapped_column(Float, nullable=True)
+    shadow_gap: Mapped[float | None] = mapped_column(Float, nullable=True)
+    request: Mapped[RequestRecord] = relationship(back_populates="decision")

@@ -1,0 +1,105 @@
+"""Data access for requests and decisions: the only module that writes rows.
+
+Idempotency rests on the unique constraint on ``requests.request_id``: a second insert under the same id fails
+inside the database and the stored row is read back (no check-then-insert race).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import sessionmaker
+
+from service.storage.models import DecisionRecord, RequestRecord
+
+
+def body_hash(body: dict) -> str:
+    """sha256 of the canonical JSON of ``body`` (sorted keys, no spaces): equal bodies hash equal."""
+    canon = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(canon.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Stored:
+    """A decision as stored. ``conflict`` is set when the request id was taken by a different body."""
+
+    decision_id: str | None
+    response: dict | None
+    conflict: bool = False
+
+
+@dataclass(frozen=True)
+class NewDecision:
+    id: str
+    s0: int
+    status: str
+    source: str | None
+    objective: float | None
+    model_version: str
+    provenance: dict
+    timings: dict
+    response: dict
+
+
+class Repository:
+    def __init__(self, sessions: sessionmaker):
+        self.sessions = sessions
+
+    def find_request(self, request_id: str, digest: str) -> Stored | None:
+        """The stored answer of ``request_id`` (``conflict`` if its body differs), or None if unknown."""
+        with self.sessions() as s:
+            row = s.scalars(select(RequestRecord).where(RequestRecord.request_id == request_id)).first()
+            if row is None:
+                return None
+            if row.body_sha256 != digest:
+                return Stored(None, None, conflict=True)
+            d = row.decision
+            return Stored(d.id if d else None, d.response if d else None)
+
+    def save(self, request_id: str | None, received_at: datetime, digest: str, body: dict,
+             decision: NewDecision) -> Stored:
+        """Store the request and its decision in one transaction.
+
+        If ``request_id`` is already taken the transaction rolls back and the stored answer (or a conflict)
+        is returned instead, so concurrent duplicates all answer with the first one stored.
+        """
+        with self.sessions() as s:
+            req = RequestRecord(request_id=request_id, received_at=received_at, body_sha256=digest, body=body)
+            req.decision = DecisionRecord(
+                id=decision.id, created_at=datetime.now(timezone.utc), s0=decision.s0, status=decision.status,
+                source=decision.source, objective=decision.objective, model_version=decision.model_version,
+                provenance=decision.provenance, timings=decision.timings, response=decision.response)
+            s.add(req)
+            try:
+                s.commit()
+            except IntegrityError:
+                s.rollback()
+                if request_id is None:
+                    raise
+                found = self.find_request(request_id, digest)
+                if found is None:  # the other writer rolled back in between: not expected, report as conflict
+                    return Stored(None, None, conflict=True)
+                return found
+        return Stored(decision.id, decision.response)
+
+    def get_decision(self, decision_id: str) -> dict | None:
+        with self.sessions() as s:
+            row = s.get(DecisionRecord, decision_id)
+            return None if row is None else row.response
+
+    def set_shadow(self, decision_id: str, objective: float | None, gap: float | None) -> None:
+        with self.sessions() as s:
+            row = s.get(DecisionRecord, decision_id)
+            if row is not None:
+                row.shadow_objective, row.shadow_gap = objective, gap
+                s.commit()
+
+    def shadow(self, decision_id: str) -> tuple[float | None, float | None] | None:
+        with self.sessions() as s:
+            row = s.get(DecisionRecord, decision_id)
+            return None if row is None else (row.shadow_objective, row.shadow_gap)

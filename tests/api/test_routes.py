@@ -1,0 +1,199 @@
+import copy
+import time
+import json
+
+import numpy as np
+import pytest
+
+from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from service.api.version import API_VERSION
+
+PROBLEM = "application/problem+json"
+
+
+def post(client, body, **kw):
+    return client.post("/reschedule", content=json.dumps(body), headers={"content-type": "application/json"} | kw)
+
+
+def test_reschedule_answers_a_plant_state(client, tiny):
+    r = post(client, plant_body(tiny))
+    assert r.status_code == 200, r.text
+    b = r.json()
+    assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
+    assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
+    assert set(b["timings"]) == {"reduce", "infer", "solve", "persist", "total"}
+    P = tiny.lines[0].platforms
+    line = b["schedule"]["lines"][0]
+    assert np.shape(line["departure"]) == (P, HORIZON) and np.shape(line["departure_iso"]) == (P, HORIZON)
+    dec = b["decision"]["lines"][0]
+    np.testing.assert_allclose(dec["departure"], np.asarray(line["departure"])[:, 2])
+    stored = client.get(f"/schedules/{b['schedule_id']}")
+    assert stored.status_code == 200 and stored.json()["decision"] == b["decision"]
+    svg = client.get(f"/schedules/{b['schedule_id']}/diagram.svg")
+    assert svg.status_code == 200 and svg.headers["content-type"].startswith("image/svg+xml")
+    assert svg.text.startswith("<svg") and "polyline" in svg.text
+
+
+def test_forecast_rates_are_optional(client, tiny):
+    r = post(client, plant_body(tiny, rates=False))
+    assert r.status_code == 200 and r.json()["status"] == "ok"
+
+
+def test_infeasible_state_is_a_200_with_the_reason(client, tiny):
+    body = plant_body(tiny)
+    body["lines"][0]["planned_arrival"] = (np.asarray(body["lines"][0]["planned_arrival"]) - 5000).tolist()
+    r = post(client, body)
+    assert r.status_code == 200
+    b = r.json()
+    assert b["status"] == "infeasible" and b["reason"] and b["decision"] is None and b["schedule"] is None
+    assert client.get(f"/schedules/{b['schedule_id']}").json()["status"] == "infeasible"
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda ln: ln["departure"][3].__setitem__(1, -1.0), "lines[0] (T1).departure[3][1]"),
+    (lambda ln: ln["boarded"][2].__setitem__(0, -5.0), "lines[0] (T1).boarded[2][0]"),
+    (lambda ln: ln["waiting"].pop(), "lines[0] (T1).waiting"),
+    (lambda ln: ln["departure"].__setitem__(1, [ln["departure"][1][1], ln["departure"][1][0]]),
+     "lines[0] (T1).departure[1]"),
+    (lambda ln: ln["units"][0].__setitem__(0, 9), "lines[0] (T1).units[0][0]"),
+    (lambda ln: ln["rates"][4].pop(), "lines[0] (T1).rates[4]"),
+    (lambda ln: ln.__setitem__("line", "XX"), "lines[0] (XX).line"),
+    (lambda ln: ln.__setitem__("depot", -1), "lines[0] (T1).depot"),
+    (lambda ln: ln.__setitem__("extra", 1), "lines[0] (T1).extra"),
+])
+def test_bad_state_is_422_naming_line_field_index(client, tiny, mutate, field):
+    body = plant_body(tiny)
+    mutate(body["lines"][0])
+    r = post(client, body)
+    assert r.status_code == 422 and r.headers["content-type"] == PROBLEM
+    p = r.json()
+    assert p["type"] in ("/problems/invalid-request", "/problems/invalid-state") and p["status"] == 422
+    assert any(e["field"] == field for e in p["errors"]), p["errors"]
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
+def test_non_finite_numbers_are_refused(client, tiny, literal):
+    text = json.dumps(plant_body(tiny)).replace("[", f"[{literal}, ", 1)  # a NaN element in "lines"
+    body = plant_body(tiny)
+    raw = json.dumps(body)
+    first = json.dumps(body["lines"][0]["waiting"][0])
+    raw = raw.replace(f'"waiting": [{first}', f'"waiting": [{literal}', 1)
+    for content in (raw, text):
+        r = client.post("/reschedule", content=content, headers={"content-type": "application/json"})
+        assert r.status_code == 422 and r.headers["content-type"] == PROBLEM
+
+
+def test_not_json_and_wrong_horizon(client, tiny):
+    r = client.post("/reschedule", content=b"{not json", headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["type"] == "/problems/invalid-request"
+    body = plant_body(tiny)
+    body["horizon"] = HORIZON + 1
+    r = post(client, body)
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "horizon"
+
+
+def test_idempotency(client, tiny):
+    body = plant_body(tiny, request_id="step-1")
+    a = post(client, body).json()
+    b = post(client, body)
+    assert b.status_code == 200 and b.json()["schedule_id"] == a["schedule_id"] and b.json()["replayed"]
+    other = copy.deepcopy(body)
+    other["lines"][0]["waiting"][0] += 1
+    c = post(client, other)
+    assert c.status_code == 409 and c.json()["type"] == "/problems/request-id-conflict"
+
+
+def test_api_key(keyed_client, tiny):
+    body = plant_body(tiny)
+    assert post(keyed_client, body).status_code == 401
+    r = post(keyed_client, body, **{"x-api-key": "wrong"})
+    assert r.status_code == 401 and r.json()["type"] == "/problems/unauthorized"
+    assert post(keyed_client, body, **{"x-api-key": "s3cret"}).status_code == 200
+    assert post(keyed_client, body, authorization="Bearer s3cret").status_code == 200
+    assert keyed_client.get("/network").status_code == 200  # reads stay open by default
+
+
+def test_body_limit(tmp_path, database_url, tiny):
+    with make_client(tmp_path, database_url, max_body_bytes=2048) as c:
+        wait_ready(c)
+        r = post(c, plant_body(tiny))
+        assert r.status_code == 413 and r.headers["content-type"] == PROBLEM
+        assert r.json()["type"] == "/problems/too-large"
+
+
+def test_overload_is_429(client, tiny):
+    rt = client.app.state.runtime
+    rt.inflight = rt.settings.max_concurrency
+    try:
+        r = post(client, plant_body(tiny))
+    finally:
+        rt.inflight = 0
+    assert r.status_code == 429 and r.json()["type"] == "/problems/overloaded" and "retry-after" in r.headers
+
+
+def test_reference_endpoints(client, tiny):
+    n = client.get("/network").json()
+    assert n["horizon"] == HORIZON and n["lines"][0]["shapes"]["rates"] == [tiny.lines[0].platforms, HORIZON + 1]
+    m = client.get("/models").json()
+    assert m["empty"] and m["size"] == 0 and m["state"] == "ready" and m["version"] == "none"
+    assert client.get("/healthz").json()["status"] == "alive"
+    assert client.get("/readyz").json()["ready"] is True
+    r = client.get("/schedules/" + "0" * 32)
+    assert r.status_code == 404 and r.headers["content-type"] == PROBLEM
+    assert client.get("/schedules/not-an-id").status_code == 404
+    assert client.get("/nowhere").json()["type"] == "/problems/not-found"
+
+
+def test_openapi_has_version_descriptions_and_a_working_example(client):
+    spec = client.get("/openapi.json").json()
+    assert spec["info"]["version"] == API_VERSION
+    line = spec["components"]["schemas"]["LineStateIn"]["properties"]
+    assert "axes [P, 2]" in line["departure"]["description"] and "pax/s" in line["rates"]["description"]
+    example = spec["components"]["schemas"]["RescheduleRequest"]["examples"][0]
+    r = post(client, example)
+    assert r.status_code == 200 and r.json()["status"] == "ok"
+
+
+def test_not_ready_before_models_load(tmp_path, database_url, tiny):
+    with make_client(tmp_path, database_url, warm_delay_s=30) as c:
+        r = c.get("/readyz")
+        assert r.status_code == 503 and r.json()["ready"] is False and r.json()["models"] == "loading"
+        p = post(c, plant_body(tiny))
+        assert p.status_code == 503 and p.json()["type"] == "/problems/not-ready"
+
+
+def test_shadow_check_stores_and_exports_the_gap(tmp_path, database_url, tiny):
+    import time
+
+    from service.observability import metrics
+
+    with make_client(tmp_path, database_url, shadow_milp=True, shadow_time_limit_s=5) as c:
+        wait_ready(c)
+        ans = post(c, plant_body(tiny)).json()
+        repo = c.app.state.runtime.repo
+        for _ in range(200):
+            shadow = repo.shadow(ans["schedule_id"])
+            if shadow and shadow[1] is not None:
+                break
+            time.sleep(0.02)
+        objective, gap = shadow
+        assert objective is not None and objective <= ans["objective"] + 1e-6
+        assert gap == pytest.approx((ans["objective"] - objective) / abs(objective))
+        assert metrics.shadow_gap_last._value.get() == pytest.approx(gap)
+
+
+def test_a_broken_ensemble_fails_readiness_and_says_why(tmp_path, database_url, tiny):
+    pytest.importorskip("service.learning.ensemble")
+    models = tmp_path / "broken-models"
+    models.mkdir()
+    (models / "manifest.json").write_text("{not json")
+    with make_client(tmp_path, database_url, models_dir=models) as c:
+        for _ in range(500):
+            if c.get("/models").json()["state"] == "failed":
+                break
+            time.sleep(0.02)
+        m = c.get("/models").json()
+        assert m["state"] == "failed" and "manifest.json" in m["error"]
+        r = c.get("/readyz")
+        assert r.status_code == 503 and r.json()["models"] == "failed"
+        assert post(c, plant_body(tiny)).json()["type"] == "/problems/not-ready"

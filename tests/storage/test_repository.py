@@ -1,0 +1,79 @@
+from concurrent.futures import ThreadPoolExecutor
+from datetime import datetime, timezone
+
+import pytest
+from sqlalchemy import inspect, text
+
+from service.storage.database import make_engine, ping, sessions
+from service.storage.migrate import upgrade
+from service.storage.repository import NewDecision, Repository, body_hash
+
+
+def decision(i: str, status: str = "ok") -> NewDecision:
+    return NewDecision(id=i, s0=3, status=status, source="network:0", objective=1.5, model_version="v1",
+                       provenance={"source": "network:0"}, timings={"solve": 0.01}, response={"schedule_id": i})
+
+
+@pytest.fixture
+def repo(database_url):
+    engine = make_engine(database_url)
+    upgrade(engine)
+    yield Repository(sessions(engine))
+    engine.dispose()
+
+
+def now():
+    return datetime.now(timezone.utc)
+
+
+def test_migrations_create_the_schema_and_are_idempotent(database_url):
+    engine = make_engine(database_url)
+    upgrade(engine)
+    upgrade(engine)
+    names = set(inspect(engine).get_table_names())
+    assert {"requests", "decisions", "alembic_version"} <= names
+    assert ping(engine)
+    if engine.url.get_backend_name() == "sqlite":
+        with engine.connect() as conn:
+            assert conn.execute(text("PRAGMA journal_mode")).scalar().lower() == "wal"
+    engine.dispose()
+
+
+def test_body_hash_is_canonical():
+    assert body_hash({"a": 1, "b": [1.0, 2]}) == body_hash({"b": [1.0, 2], "a": 1})
+    assert body_hash({"a": 1}) != body_hash({"a": 2})
+
+
+def test_save_then_replay_and_conflict(repo):
+    h = body_hash({"x": 1})
+    first = repo.save("id-1", now(), h, {"x": 1}, decision("a" * 32))
+    assert first.decision_id == "a" * 32 and not first.conflict
+    again = repo.save("id-1", now(), h, {"x": 1}, decision("b" * 32))
+    assert again.decision_id == "a" * 32 and again.response == {"schedule_id": "a" * 32}
+    other = repo.save("id-1", now(), body_hash({"x": 2}), {"x": 2}, decision("c" * 32))
+    assert other.conflict
+    assert repo.find_request("id-1", h).response == {"schedule_id": "a" * 32}
+    assert repo.find_request("id-1", "0" * 64).conflict
+    assert repo.find_request("nope", h) is None
+    assert repo.get_decision("b" * 32) is None and repo.get_decision("c" * 32) is None
+
+
+def test_requests_without_id_are_all_stored(repo):
+    h = body_hash({"x": 1})
+    for i in "de":
+        assert repo.save(None, now(), h, {"x": 1}, decision(i * 32)).decision_id == i * 32
+    assert repo.get_decision("d" * 32) and repo.get_decision("e" * 32)
+
+
+def test_concurrent_duplicates_store_one_answer(repo):
+    h = body_hash({"x": 1})
+    with ThreadPoolExecutor(4) as pool:
+        out = list(pool.map(lambda i: repo.save("race", now(), h, {"x": 1}, decision(f"{i:032d}")), range(8)))
+    winners = {o.decision_id for o in out}
+    assert len(winners) == 1 and not any(o.conflict for o in out)
+
+
+def test_shadow_gap_is_stored(repo):
+    repo.save(None, now(), "0" * 64, {}, decision("f" * 32))
+    repo.set_shadow("f" * 32, 1.0, 0.5)
+    assert repo.shadow("f" * 32) == (1.0, 0.5)
