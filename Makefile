@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 EXTRAS ?= dev,ray,postgres
 
-.PHONY: install run simulate test bench clean
+.PHONY: install run serve simulate test bench clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,7 +16,10 @@ $(BIN)/.installed: pyproject.toml
 
 install: $(BIN)/.installed
 
-run: simulate
+run: serve
+
+serve: install
+	$(BIN)/resched serve --host 127.0.0.1 --port 8000
 
 simulate: install
 	$(BIN)/resched simulate --controller milp --case beijing --steps 3 --seed 0 --out out/simulate
