@@ -175,7 +175,12 @@ class Controller:
         if left <= 0:
             return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
         t = clock()
-        res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
+        # A short MILP, warm-started from the best prediction (or the shifted plan): an incumbent from the start.
+        milp = HighsModel(session.problem, cfg.highs_threads)
+        try:
+            res = milp.solve_milp(left, start=candidates[0] if candidates else shift)
+        except ValueError:  # a prediction of the wrong shape cannot seed the search
+            res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
         if res.status.feasible:
             return finish(Outcome.OK, MILP, res, tried)

@@ -69,10 +69,14 @@ class HighsModel:
 
     # ------------------------------------------------------------------------------------------ solves
 
-    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3) -> MpcResult:
+    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None) -> MpcResult:
+        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start)."""
         if self.mode != "milp":
             raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
+        if start is not None:
+            idx, val = self._integer_values(start)
+            h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
         return self._run(milp=True)

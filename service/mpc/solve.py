@@ -20,10 +20,13 @@ def _build(network: Network, state: MpcState) -> tuple[Problem, float]:
 
 
 def solve_milp(network: Network, state: MpcState, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
-               threads: int = 1) -> MpcResult:
-    """Solve the MILP of ``state``; an infeasible state is a result with status ``infeasible``."""
+               threads: int = 1, start: Integers | None = None) -> MpcResult:
+    """Solve the MILP of ``state``; an infeasible state is a result with status ``infeasible``.
+
+    ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start.
+    """
     problem, build = _build(network, state)
-    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap)
+    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start)
     return replace(res, build_time=build)
 
 

@@ -70,3 +70,10 @@ def test_warm_resolve_equals_cold(beijing, beijing_state):
             assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
             assert check_window(net, state, warm) == []
     assert session.solve(milp.integers).objective == pytest.approx(milp.objective, rel=1e-7)
+
+
+def test_mip_start_is_accepted_and_keeps_the_optimum(tiny):
+    state = plant_for(tiny, 5).state(8)
+    plain = solve_milp(tiny, state, mip_rel_gap=0.0)
+    started = solve_milp(tiny, state, mip_rel_gap=0.0, start=keep_order(tiny, 8, 2))
+    assert started.status == "optimal" and started.objective == pytest.approx(plain.objective, rel=1e-9)
