@@ -31,7 +31,7 @@ def _env(url: str, port: int, tmp: Path) -> dict[str, str]:
                    "RESCHED_CASE": "tiny", "RESCHED_HORIZON": str(HORIZON), "RESCHED_DATA_DIR": str(tmp / "data"),
                    "RESCHED_MODELS_DIR": str(tmp / "no-models"), "RESCHED_BUDGET_S": "5",
                    "RESCHED_MILP_FALLBACK_S": "2", "RESCHED_MIGRATE_ON_STARTUP": "false",
-                   "RESCHED_MAX_CONCURRENCY": "8", "OMP_NUM_THREADS": "1"}
+                   "RESCHED_MAX_CONCURRENCY": "8", "RESCHED_GRACEFUL_SHUTDOWN_S": "2", "OMP_NUM_THREADS": "1"}
 
 
 @pytest.fixture
