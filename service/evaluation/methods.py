@@ -44,23 +44,18 @@ class Method:
         if self.kind == "learned":
             if not self.models or not (Path(self.models) / "manifest.json").is_file():
                 return f"no ensemble manifest at {self.models!r}"
-            if self.top_k and importlib.util.find_spec("service.control") is None:
-                return "the parallel top-k controller (service.control) is not available"
         return None
 
     def controller(self, network: Network) -> Controller:
         if self.kind == "milp":
             return milp_controller(network, self.time_limit, self.mip_gap, threads=1)
-        if self.kind == "learned":
-            from service.learning.controller import learned_controller
+        if self.kind == "learned":  # the served controller: ensemble -> LP -> fallback ladder, budget T
+            from service.control.closed_loop import closed_loop_controller
+            from service.control.controller import ControlConfig
             from service.learning.ensemble import load_ensemble
 
-            ensemble = load_ensemble(Path(self.models), network)
-            if self.top_k:
-                from service.control.controller import parallel_controller
-
-                return parallel_controller(network, ensemble, self.top_k, self.time_limit)
-            return learned_controller(network, ensemble, self.time_limit)
+            config = ControlConfig(budget_s=self.time_limit, milp_s=self.time_limit, top_k=max(1, self.top_k))
+            return closed_loop_controller(network, load_ensemble(Path(self.models), network), config)
         raise RuntimeError(f"method {self.key}: {self.unavailable()}")
 
 

@@ -1,0 +1,25 @@
+"""The online controller as a closed-loop plug-in, so evaluation and ensemble selection run the served code path."""
+
+from __future__ import annotations
+
+import time
+
+from service.control.controller import ControlConfig, Controller, Outcome
+from service.control.ensemble import Predictor
+from service.mpc.episode import ControlOutcome
+from service.mpc.state import MpcState
+from service.network.case import Network
+
+
+def closed_loop_controller(network: Network, ensemble: Predictor, config: ControlConfig = ControlConfig()):
+    """``state -> ControlOutcome`` over one :class:`Controller` (it keeps the previous plan between steps)."""
+    controller = Controller(network, ensemble, config)
+
+    def control(state: MpcState) -> ControlOutcome:
+        t0 = time.perf_counter()
+        out = controller.decide(state)
+        if out.outcome != Outcome.OK:
+            raise RuntimeError(f"no schedule at s0={state.s0}: {out.outcome}: {out.reason}")
+        return ControlOutcome(out.decision(), out.source, out.result, time.perf_counter() - t0)
+
+    return control

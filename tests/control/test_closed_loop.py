@@ -1,0 +1,13 @@
+"""The served controller drives the plant in closed loop; every applied service passes the checker."""
+
+from service.control.closed_loop import closed_loop_controller
+from service.control.ensemble import EmptyEnsemble
+from service.mpc.checker import check_plant
+from service.mpc.episode import EpisodeSpec, episode
+
+
+def test_closed_loop_with_the_fallback_ladder(tiny):
+    ep = episode(tiny, closed_loop_controller(tiny, EmptyEnsemble()), EpisodeSpec.draw(tiny, 3), steps=4, horizon=8)
+    assert len(ep.steps) == 4
+    assert {s.outcome.source for s in ep.steps} <= {"fallback:shift", "fallback:min_units", "fallback:milp"}
+    assert check_plant(tiny, ep.plant) == []
