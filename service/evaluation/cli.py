@@ -36,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scaling", action="store_true", help="solve times and sizes over horizons and lines instead")
     p.add_argument("--states", type=int, default=3, help="states per configuration with --scaling")
     p.add_argument("--horizons", default="20,40,60,80")
+    p.add_argument("--time-limit", type=float, default=240.0, help="MILP time limit with --scaling, s")
     p.add_argument("--out", type=Path, default=Path("out/evaluation"))
     p.set_defaults(func=run)
 
@@ -49,10 +50,10 @@ def run(args: argparse.Namespace) -> int:
         horizons = tuple(int(h) for h in args.horizons.split(","))
         net = load_case(args.case)
         bar = tqdm(total=len(horizons) + len(net.lines) - 1, desc="scaling", unit="config")
-        rows = scaling(net, horizons, args.states, progress=lambda r: bar.update(1))
+        rows = scaling(net, horizons, args.states, args.time_limit, progress=lambda r: bar.update(1))
         bar.close()
         path = write_scaling(rows, args.out, {"case": args.case, "states per configuration": args.states,
-                                              "machine": machine})
+                                              "MILP time limit s": args.time_limit, "machine": machine})
         print(path.read_text())
         return 0
     wanted = args.methods.split(",")

@@ -30,6 +30,7 @@ def write_scaling(rows: list[dict], out: Path, scale: dict) -> Path:
                            ("lp_warm_s", "LP warm"), ("assembly_s", "assembly")):
             ax.plot(x, [r[key] for r in sel], marker="o", label=label)
         ax.set_yscale("log")
+        ax.set_xticks(x)
         ax.set_xlabel(xlabel)
         ax.set_ylabel("median time, s (log)")
         ax.grid(alpha=0.3, which="both")
