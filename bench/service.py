@@ -1,6 +1,6 @@
 """Service benchmark: end-to-end POST /reschedule latency over consecutive closed-loop states.
 
-Run: ``.venv/bin/python bench/service.py [--case beijing] [--steps 50] [--url URL]``. Without ``--url`` a server is
+Run: ``.venv/bin/python -m bench.service [--case beijing] [--steps 50] [--url URL]``. Without ``--url`` a server is
 started on a free port (SQLite in a temporary directory, ``RESCHED_MODELS_DIR`` as set, default the bundled
 ensemble). The dispatch loop runs the plant and applies each answer. For the same states, in the same run: the
 bare cold LP of the same state and integers (problem assembly + a fresh ``Highs``), and the MILP at
@@ -19,17 +19,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import httpx
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import httpx  # noqa: E402
-
-from service.api.codec import decision_from_body, integers_from_body, state_to_body  # noqa: E402
-from service.mpc.episode import EpisodeSpec, max_steps, scenario  # noqa: E402
-from service.mpc.plant import Plant  # noqa: E402
-from service.mpc.solve import solve_lp, solve_milp  # noqa: E402
-from service.network.case import load_case  # noqa: E402
+from service.api.codec import decision_from_body, integers_from_body, state_to_body
+from service.mpc.episode import EpisodeSpec, max_steps, scenario
+from service.mpc.plant import Plant
+from service.mpc.solve import solve_lp, solve_milp
+from service.network.case import load_case
 
 
 def stats(xs) -> dict:

@@ -1,0 +1,213 @@
+"""Training sweep: split by episode, normalise on the training split, train every grid configuration.
+
+``prepare`` writes what every run shares once (``prepared.npz``: normalised states, labels, split;
+``prepared.json``: normaliser, reduction, class maps, dataset hash); each run then writes
+``runs/<name>/{weights.pt, config.json, curves.json}``. Runs go through :mod:`service.learning.parallel`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from service.learning.dataset import dataset_hash, load_records
+from service.learning.labels import JointMap, class_maps
+from service.learning.parallel import Executor, LocalExecutor
+from service.learning.reduction import Normaliser, ReductionSpec, dimension
+from service.network.case import load_case
+
+GRIDS = Path(__file__).parent / "grids"
+SPLIT = (0.8, 0.1, 0.1)
+SPLIT_SEED = 7
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run; the grid file sets any of these fields."""
+
+    lr: float = 1e-3
+    hidden: int = 256
+    dropout: float = 0.0
+    mask: bool = False
+    plateau: bool = False  # halve the LR after 5 epochs without improvement, stop below 1e-9
+    loss: str = "ce"  # or "mse" (softmax vs one-hot, as in the paper)
+    labels: str = "factorised"  # or "joint": one head over combinations seen > joint_threshold times (F.3)
+    joint_threshold: int = 25
+    epochs: int = 200
+    patience: int = 10  # early stopping on the validation loss
+    batch_size: int = 32
+    seed: int = 7
+    max_minutes: float = 60.0  # wall-clock budget of one run
+
+    @property
+    def name(self) -> str:
+        joint = f"_j{self.joint_threshold}" if self.labels == "joint" else ""
+        return (f"lr{self.lr:.0e}_h{self.hidden}_d{self.dropout:g}_m{int(self.mask)}_p{int(self.plateau)}"
+                f"_{self.loss}{joint}")
+
+
+def read_grid(path: Path) -> list[TrainConfig]:
+    """A grid file: ``base`` (fields for every run) and ``grid`` (field -> list of values, a full product)."""
+    raw = yaml.safe_load(Path(path).read_text()) or {}
+    known = {f.name for f in fields(TrainConfig)}
+    base, grid = raw.get("base", {}) or {}, raw.get("grid", {}) or {}
+    for key in [*base, *grid]:
+        if key not in known:
+            raise ValueError(f"{path}: unknown field {key!r} (expected one of {sorted(known)})")
+    keys = list(grid)
+    out = [TrainConfig(**(base | dict(zip(keys, combo)))) for combo in itertools.product(*grid.values())]
+    return [replace(c, lr=float(c.lr), dropout=float(c.dropout)) for c in out] or [TrainConfig(**base)]
+
+
+def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED) -> dict[str, np.ndarray]:
+    """Seeds per split; consecutive states of one episode never straddle splits. Val/test get >= 1 if possible."""
+    eps = np.random.default_rng(seed).permutation(np.unique(episodes))
+    n = len(eps)
+    n_val = max(int(round(fractions[1] * n)), 1 if n >= 2 else 0)
+    n_test = max(int(round(fractions[2] * n)), 1 if n >= 3 else 0)
+    n_train = n - n_val - n_test
+    return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
+
+
+def prepare(data: Path, out: Path) -> dict:
+    """Split, fit the normaliser on the training split and write the shared inputs of all runs.
+
+    An existing preparation of the same data is kept; one of other data is refused while runs exist,
+    because those runs were trained on its split and normalisation.
+    """
+    rec = load_records(data, "reduced")
+    man = rec["manifest"]
+    if (out / "prepared.json").exists():
+        old = json.loads((out / "prepared.json").read_text())
+        if old["dataset"]["hash"] == dataset_hash(man):
+            return old
+        if any((out / "runs").glob("*/config.json")):
+            raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
+                             f"{data} is now {dataset_hash(man)[:12]}; use a new --out")
+    net = load_case(man["case"])
+    if net.digest != man["case_digest"]:
+        raise ValueError(f"{data}: dataset made for case digest {man['case_digest'][:12]}, the case is {net.digest[:12]}")
+    splits = split_episodes(rec["episode"])
+    part = np.select([np.isin(rec["episode"], splits[s]) for s in ("train", "val", "test")], [0, 1, 2])
+    norm = Normaliser.fit(rec["x"][part == 0])
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "prepared.npz", x=norm(rec["x"]), y=rec["y"], part=part)
+    s = man["settings"]
+    info = {"case": man["case"], "case_digest": net.digest, "horizon": s["horizon"],
+            "reduction": {"segments": s["segments"], "segment_length": s["segment_length"]},
+            "input_dim": int(rec["x"].shape[1]), "steps": int(rec["y"].shape[2]),
+            "classes": [cm.size for cm in class_maps(net)],
+            "class_map": [cm.table() for cm in class_maps(net)], "normaliser": norm.to_json(),
+            "split": {k: v.tolist() for k, v in splits.items()},
+            "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
+            "dataset": {"path": str(data), "hash": dataset_hash(man), "labelled": int(len(part)),
+                        "counts": man.get("counts", {})}}
+    if info["input_dim"] != dimension(net, s["horizon"], "reduced", ReductionSpec(**info["reduction"])):
+        raise ValueError(f"{data}: state dimension {info['input_dim']} does not fit the case and reduction settings")
+    (out / "prepared.json").write_text(json.dumps(info))
+    _prepared.cache_clear()
+    return info
+
+
+@lru_cache(maxsize=2)
+def _prepared(directory: str) -> tuple[dict, dict]:
+    with np.load(Path(directory) / "prepared.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    return json.loads((Path(directory) / "prepared.json").read_text()), arrays
+
+
+def train_run(job: tuple[str, TrainConfig]) -> dict:
+    """Train one configuration on a prepared directory; keeps the weights of the best validation epoch."""
+    import torch
+
+    from service.learning.model import ModelConfig, Policy, loss_fn
+
+    directory, cfg = job
+    info, arr = _prepared(directory)
+    torch.manual_seed(cfg.seed)
+    labels, part, classes, joint = arr["y"], arr["part"], tuple(info["classes"]), None
+    if cfg.labels == "joint":
+        jm = JointMap.fit(labels[part == 0], cfg.joint_threshold)
+        labels = jm.encode(labels)
+        part = np.where((labels >= 0).all(axis=(1, 2)), part, -1)  # records with a dropped combination
+        classes, joint = (len(jm.actions),), jm.actions
+    elif cfg.labels != "factorised":
+        raise ValueError(f"labels: bad value {cfg.labels!r} (expected 'factorised' or 'joint')")
+    mcfg = ModelConfig(info["input_dim"], info["steps"], classes, cfg.hidden, cfg.dropout, cfg.mask, joint)
+    model = Policy(mcfg)
+    x, y = torch.as_tensor(arr["x"]), torch.as_tensor(np.maximum(labels, 0))
+    tr, va, te = (torch.as_tensor(np.nonzero(part == i)[0]) for i in range(3))
+    model.set_seen(labels[part == 0])
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=5) if cfg.plateau else None
+    gen = torch.Generator().manual_seed(cfg.seed)
+
+    def evaluate(idx):
+        if len(idx) == 0:
+            return float("nan"), float("nan")
+        model.eval()
+        with torch.no_grad():
+            logits = model(x[idx])
+            pred = torch.stack([h.argmax(-1) for h in model.split(logits)], dim=1)
+            return float(loss_fn(model, logits, y[idx], cfg.loss)), float((pred == y[idx]).float().mean())
+
+    curves = {"train_loss": [], "val_loss": [], "val_accuracy": [], "lr": []}
+    best, best_state, stale, t0, samples = np.inf, None, 0, time.perf_counter(), 0
+    for epoch in range(cfg.epochs):
+        model.train()
+        total, n = 0.0, 0
+        for b in tr[torch.randperm(len(tr), generator=gen)].split(cfg.batch_size):
+            opt.zero_grad()
+            loss = loss_fn(model, model(x[b]), y[b], cfg.loss)
+            loss.backward()
+            opt.step()
+            total, n = total + loss.item() * len(b), n + len(b)
+        samples += n
+        vl, vacc = evaluate(va if len(va) else tr)
+        curves["train_loss"].append(total / max(n, 1)), curves["val_loss"].append(vl)
+        curves["val_accuracy"].append(vacc), curves["lr"].append(opt.param_groups[0]["lr"])
+        if vl < best - 1e-6:
+            best, stale = vl, 0
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        else:
+            stale += 1
+        if sched is not None:
+            sched.step(vl)
+        if stale >= cfg.patience or opt.param_groups[0]["lr"] < 1e-9 or time.perf_counter() - t0 > 60 * cfg.max_minutes:
+            break
+    model.load_state_dict(best_state)
+    seconds = time.perf_counter() - t0
+    test_loss, test_acc = evaluate(te)
+    run = Path(directory) / "runs" / cfg.name
+    run.mkdir(parents=True, exist_ok=True)
+    torch.save(model.state_dict(), run / "weights.pt")
+    summary = {"name": cfg.name, "train": asdict(cfg), "model": mcfg.to_json(), "epochs": len(curves["val_loss"]),
+               "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
+               "best_val_loss": best, "test_loss": test_loss, "test_accuracy": test_acc, "seconds": seconds,
+               "samples_per_s": samples / max(seconds, 1e-9)}
+    (run / "config.json").write_text(json.dumps(summary, indent=1))
+    (run / "curves.json").write_text(json.dumps(curves))
+    return summary
+
+
+def sweep(data: Path, grid: Path, out: Path, executor: Executor | None = None, progress: bool = True) -> list[dict]:
+    """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
+    from tqdm import tqdm
+
+    prepare(data, out)
+    configs = read_grid(grid)
+    todo = [c for c in configs if not (out / "runs" / c.name / "config.json").exists()]
+    executor = executor or LocalExecutor(1)
+    bar = tqdm(total=len(todo), desc="training sweep", unit="net", disable=not progress)
+    for _, summary in executor.run(train_run, [(str(out), c) for c in todo]):
+        bar.set_postfix(val=f"{summary['best_val_loss']:.3f}", acc=f"{summary['test_accuracy']:.2f}")
+        bar.update(1)
+    bar.close()
+    return [json.loads((out / "runs" / c.name / "config.json").read_text()) for c in configs]

@@ -1,0 +1,106 @@
+"""Tiny case, real code paths: data -> two trained networks -> ensemble of two -> models/ -> controller."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from service.control.closed_loop import closed_loop_controller
+from service.learning.ensemble import EnsembleError, load_ensemble, select, verify
+from service.learning.labels import check
+from service.mpc.episode import EpisodeSpec, episode
+
+
+@pytest.fixture(scope="module")
+def models(tiny_nets, tmp_path_factory):
+    out = tmp_path_factory.mktemp("models")
+    select(tiny_nets, out, episodes=2, size=2, steps=4, test_episodes=1, progress=False)
+    return out
+
+
+def test_sweep_saves_weights_config_and_curves(tiny_nets):
+    runs = sorted((tiny_nets / "runs").iterdir())
+    assert len(runs) == 2
+    for run in runs:
+        state = torch.load(run / "weights.pt", weights_only=True)
+        assert "lstm.weight_ih_l0" in state and "seen" in state
+        curves = json.loads((run / "curves.json").read_text())
+        assert len(curves["val_loss"]) >= 1
+
+
+def test_manifest_orders_networks_and_records_provenance(models, tiny):
+    man = json.loads((models / "manifest.json").read_text())
+    assert man["case_digest"] == tiny.digest and len(man["networks"]) == 2
+    gaps = [n["scores"]["mean_gap"] for n in man["networks"]]
+    assert gaps == sorted(gaps)
+    assert man["dataset"]["hash"] and man["held_out"]["episodes"] == 1 and len(man["normaliser"]["lo"]) == 44
+    assert verify(models) == []
+
+
+def test_loaded_ensemble_drives_the_learned_controller(models, tiny):
+    ens = load_ensemble(models, tiny)
+    assert len(ens) == 2 and ens.version == json.loads((models / "manifest.json").read_text())["version"]
+    ep = episode(tiny, closed_loop_controller(tiny, ens), EpisodeSpec.draw(tiny, 7), steps=3, horizon=10,
+                 on_step=lambda rec: [check(tiny, c) == [] or pytest.fail("invalid candidate")
+                                      for c in ens.predict(rec.state)])
+    assert len(ep.steps) == 3 and np.isfinite(ep.cost)
+    assert all(s.outcome.source in ("network:0", "network:1", "fallback:shift", "fallback:min_units", "fallback:milp")
+               for s in ep.steps)
+
+
+def test_loader_refuses_other_case_format_or_damaged_weights(models, tiny, beijing, tmp_path):
+    with pytest.raises(EnsembleError, match="digest"):
+        load_ensemble(models, beijing)
+    man = json.loads((models / "manifest.json").read_text())
+    bad = tmp_path / "m"
+    bad.mkdir()
+    (bad / "weights").mkdir()
+    for n in man["networks"]:
+        (bad / n["file"]).write_bytes((models / n["file"]).read_bytes())
+    (bad / "manifest.json").write_text(json.dumps(man | {"format": "resched-models/0"}))
+    with pytest.raises(EnsembleError, match="format"):
+        load_ensemble(bad, tiny)
+    (bad / "manifest.json").write_text(json.dumps(man))
+    (bad / man["networks"][0]["file"]).write_bytes(b"tampered")
+    assert verify(bad) and "sha256" in verify(bad)[0]
+    with pytest.raises(EnsembleError, match="sha256"):
+        load_ensemble(bad, tiny)
+    with pytest.raises(EnsembleError, match="not found"):
+        load_ensemble(tmp_path / "nowhere", tiny)
+
+
+def test_horizon_mismatch_is_an_ensemble_error(models, tiny):
+    from tests.conftest import plant_for
+
+    with pytest.raises(EnsembleError, match="horizon"):
+        load_ensemble(models, tiny).predict(plant_for(tiny, 0).state(12))
+
+
+def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny, tmp_path):
+    import shutil
+
+    from service.learning.ensemble import _runs_ensemble
+    from service.learning.train import TrainConfig, train_run
+    from tests.conftest import plant_for
+
+    for name in ("prepared.npz", "prepared.json"):  # a private copy: the other tests see exactly two runs
+        shutil.copy(tiny_nets / name, tmp_path / name)
+    cfg = TrainConfig(hidden=8, epochs=2, labels="joint", joint_threshold=1)
+    summary = train_run((str(tmp_path), cfg))
+    assert summary["model"]["joint"] and summary["model"]["classes"] == [len(summary["model"]["joint"])]
+    ens = _runs_ensemble(tiny, tmp_path, [cfg.name])
+    assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
+
+
+def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
+    import shutil
+
+    from service.learning.dataset import generate
+    from service.learning.train import GRIDS, sweep
+    from tests.learning.conftest import TINY
+
+    generate(tmp_path / "other", TINY, episodes=3, seed=50, progress=False)
+    shutil.copytree(tiny_nets, tmp_path / "nets")
+    with pytest.raises(ValueError, match="new --out"):
+        sweep(tmp_path / "other", GRIDS / "tiny.yaml", tmp_path / "nets", progress=False)
