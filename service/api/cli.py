@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -53,6 +54,11 @@ def serve(args: argparse.Namespace) -> int:
     from service.api.app import create_app
 
     settings = _settings(host=args.host, port=args.port)
+    # OpenMP reads its thread count per thread: torch.set_num_threads in the loader thread does not reach the
+    # request threads, and two threads on a busy 2-core host made one inference take seconds. The environment,
+    # read when torch loads, reaches every thread.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(settings.torch_threads))
     app = create_app(settings)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, workers=1,
                 timeout_graceful_shutdown=int(settings.graceful_shutdown_s))
