@@ -62,7 +62,7 @@ class HighsModel:
             int(highspy.ObjSense.kMinimize), float(problem.offset),
             problem.cost, problem.col_lower, problem.col_upper, problem.row_lower, problem.row_upper,
             problem.a_start[:-1].astype(np.int32), problem.a_index.astype(np.int32), problem.a_value, integrality)
-        if status != highspy.HighsStatus.kOk:
+        if status == highspy.HighsStatus.kError:  # a warning (e.g. tiny coefficients HiGHS drops) is fine
             raise RuntimeError(f"HiGHS refused the model: {status}")
         self.highs = h
         self.mode = "milp"

@@ -166,10 +166,8 @@ def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref:
     rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
     rmax = np.broadcast_to(ln.running_max[:, None], (P, N))
     cols["r"] = b.columns((P, N), *bounds(rmin, rmax, ls.running))
-    # n(0) is measured; n(1), n(2) follow from the history equations and get no lower bound (see docs/mpc.md).
-    n_lo = np.broadcast_to(np.where(k_all <= HISTORY, -INF, 0.0), (P, N))
-    n_hist = np.column_stack([ls.waiting, np.full(P, np.nan)])
-    cols["n"] = b.columns((P, N), *bounds(n_lo, INF, n_hist))
+    n_hist = np.column_stack([ls.waiting, np.full(P, np.nan)])  # n(0) is measured
+    cols["n"] = b.columns((P, N), *bounds(0.0, INF, n_hist))
     cols["nb"] = b.columns((P, N), *bounds(-INF, INF, np.zeros((P, HISTORY))))
     open_except = lambda p: np.where(np.arange(P)[:, None] == p, 0.0, INF)
     cols["dep"] = b.columns((P, N), *bounds(0.0, open_except(P - 1), ls.boarded))  # nobody boards into the depot
@@ -213,9 +211,13 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     ck = N + (np.arange(cp.size) - np.repeat(np.cumsum(ln.delta[1:]) - ln.delta[1:], ln.delta[1:]))
     plan = ls.planned_arrival[cp, ck - N] - t_ref
     b.block([(d[cp - 1, ck - ln.delta[cp]], 1), (r[cp - 1, ck - ln.delta[cp]], 1)], plan, plan)
-    # Passengers: accumulation n(k+1) = n(k) + rho(k+1) T + tr(k) - dep(k), k = 0..N-2.
+    # Passengers: accumulation n(k+1) = n(k) + rho(k+1) T + tr(k) - dep(k), k = 0..N-2. Across the history
+    # (k = 0, 1) it is ">=" with n >= 0: the measured boardings may exceed what a forecast that differs from the
+    # realised past lets wait, and a queue cannot go negative; the cost on n(2) makes it the max of both.
     inflow = rho[:, 1:N] * T
-    b.block([(n[:, 1:], 1), (n[:, :-1], -1), (dep[:, :-1], 1), (tr[:, :-1], -1)], inflow, inflow)
+    upper = inflow.copy()
+    upper[:, :HISTORY] = INF
+    b.block([(n[:, 1:], 1), (n[:, :-1], -1), (dep[:, :-1], 1), (tr[:, :-1], -1)], inflow, upper)
     # Waiting just before departure: nb = n + rho(k+1) (d - d_pre) + tr.
     rk = rho[:, HISTORY + 1 : N + 1]
     rhs = -rk * dpre[F]

@@ -65,3 +65,13 @@ def test_empty_depot_binds_but_stays_feasible(tiny, state):
     rich = solve_milp(tiny, with_line(state, depot=40))
     assert res.integers.units[0].sum() <= rich.integers.units[0].sum()
     assert res.objective >= rich.objective - 1e-6
+
+
+def test_forecast_below_the_realised_past_stays_feasible(tiny, state):
+    """History boardings were measured with the realised arrivals; a forecast of none for those intervals
+    would make the queue negative. Queues are clipped at zero instead of making the state infeasible."""
+    rates = state.lines[0].rates.copy()
+    rates[:, 1:3] = 0.0
+    res = solve_milp(tiny, with_line(state, rates=rates))
+    assert res.status == "optimal"
+    assert (res.lines[0].waiting >= -1e-6).all()
