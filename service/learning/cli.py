@@ -39,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--data", type=Path, required=True)
     t.add_argument("--grid", type=Path, default=DEFAULT_GRID, help="grid YAML (default: the 64-config grid)")
     t.add_argument("--out", type=Path, required=True)
+    t.add_argument("--state", choices=("reduced", "full"), default="reduced",
+                   help="the learning state the networks read (full: method (V) of the evaluation)")
     _parallel(t)
     t.set_defaults(func=run_train)
 
@@ -80,7 +82,7 @@ def run_generate(args) -> int:
 def run_train(args) -> int:
     from service.learning.train import sweep
 
-    for s in sweep(args.data, args.grid, args.out, _executor(args)):
+    for s in sweep(args.data, args.grid, args.out, _executor(args), state=args.state):
         print(f"{s['name']:<32} epochs {s['epochs']:>4}  val {s['best_val_loss']:.4f}  "
               f"test acc {s['test_accuracy']:.3f}  {s['seconds']:.0f} s")
     return 0

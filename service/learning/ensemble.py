@@ -42,6 +42,7 @@ class Ensemble:
         self.models = models
         self.horizon = int(manifest["horizon"])
         self.spec = ReductionSpec(**manifest["reduction"])
+        self.state = manifest.get("state", "reduced")  # which learning state the networks read
         self.normaliser = Normaliser.from_json(manifest["normaliser"])
 
     def __len__(self) -> int:
@@ -53,7 +54,7 @@ class Ensemble:
         if state.horizon != self.horizon:
             raise EnsembleError(f"state horizon {state.horizon}: the ensemble {self.version} was trained for "
                                 f"horizon {self.horizon}")
-        x = torch.as_tensor(self.normaliser(state_vector(self.network, state, "reduced", self.spec)))[None, :]
+        x = torch.as_tensor(self.normaliser(state_vector(self.network, state, self.state, self.spec)))[None, :]
         return [decode(self.network, m.predict(x)[0]) for m in self.models]
 
 
@@ -128,6 +129,7 @@ def _runs_ensemble(network: Network, directory: Path, names: list[str]) -> Ensem
         cfg = json.loads((directory / "runs" / name / "config.json").read_text())
         models.append(_policy(cfg["model"], directory / "runs" / name / "weights.pt"))
     manifest = {"version": f"runs:{'+'.join(names)}", "horizon": info["horizon"], "reduction": info["reduction"],
+                "state": info.get("state", "reduced"),
                 "normaliser": info["normaliser"]}
     return Ensemble(network, manifest, models)
 
@@ -254,7 +256,8 @@ def write_models(out: Path, networks: Path, info: dict, chosen: list, selection:
     digest = hashlib.sha256("".join(m["sha256"] for m in members).encode()).hexdigest()[:8]
     manifest = {"format": FORMAT, "version": f"{created:%Y%m%dT%H%M%SZ}-{digest}", "created": created.isoformat(),
                 "code_revision": _revision(), "case": info["case"], "case_digest": net.digest,
-                "horizon": info["horizon"], "reduction": info["reduction"], "normaliser": info["normaliser"],
+                "horizon": info["horizon"], "state": info.get("state", "reduced"), "reduction": info["reduction"],
+                "normaliser": info["normaliser"],
                 "class_map": info["class_map"], "dataset": info["dataset"] | {"records": info["records"]},
                 "selection": selection, "held_out": held_out, "networks": members}
     tmp = out / (MANIFEST + ".tmp")

@@ -76,17 +76,17 @@ def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED
     return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
 
 
-def prepare(data: Path, out: Path) -> dict:
+def prepare(data: Path, out: Path, state: str = "reduced") -> dict:
     """Split, fit the normaliser on the training split and write the shared inputs of all runs.
 
     An existing preparation of the same data is kept; one of other data is refused while runs exist,
     because those runs were trained on its split and normalisation.
     """
-    rec = load_records(data, "reduced")
+    rec = load_records(data, state)
     man = rec["manifest"]
     if (out / "prepared.json").exists():
         old = json.loads((out / "prepared.json").read_text())
-        if old["dataset"]["hash"] == dataset_hash(man):
+        if old["dataset"]["hash"] == dataset_hash(man) and old.get("state", "reduced") == state:
             return old
         if any((out / "runs").glob("*/config.json")):
             raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
@@ -100,7 +100,7 @@ def prepare(data: Path, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / "prepared.npz", x=norm(rec["x"]), y=rec["y"], part=part)
     s = man["settings"]
-    info = {"case": man["case"], "case_digest": net.digest, "horizon": s["horizon"],
+    info = {"case": man["case"], "case_digest": net.digest, "horizon": s["horizon"], "state": state,
             "reduction": {"segments": s["segments"], "segment_length": s["segment_length"]},
             "input_dim": int(rec["x"].shape[1]), "steps": int(rec["y"].shape[2]),
             "classes": [cm.size for cm in class_maps(net)],
@@ -109,7 +109,7 @@ def prepare(data: Path, out: Path) -> dict:
             "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
             "dataset": {"path": str(data), "hash": dataset_hash(man), "labelled": int(len(part)),
                         "counts": man.get("counts", {})}}
-    if info["input_dim"] != dimension(net, s["horizon"], "reduced", ReductionSpec(**info["reduction"])):
+    if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
         raise ValueError(f"{data}: state dimension {info['input_dim']} does not fit the case and reduction settings")
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
@@ -197,11 +197,12 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     return summary
 
 
-def sweep(data: Path, grid: Path, out: Path, executor: Executor | None = None, progress: bool = True) -> list[dict]:
+def sweep(data: Path, grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
+          state: str = "reduced") -> list[dict]:
     """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
     from tqdm import tqdm
 
-    prepare(data, out)
+    prepare(data, out, state)
     configs = read_grid(grid)
     todo = [c for c in configs if not (out / "runs" / c.name / "config.json").exists()]
     executor = executor or LocalExecutor(1)

@@ -9,7 +9,9 @@ import torch
 from service.control.closed_loop import closed_loop_controller
 from service.learning.ensemble import EnsembleError, load_ensemble, select, verify
 from service.learning.labels import check
+from service.learning.train import GRIDS, sweep
 from service.mpc.episode import EpisodeSpec, episode
+from tests.conftest import plant_for
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +73,6 @@ def test_loader_refuses_other_case_format_or_damaged_weights(models, tiny, beiji
 
 
 def test_horizon_mismatch_is_an_ensemble_error(models, tiny):
-    from tests.conftest import plant_for
 
     with pytest.raises(EnsembleError, match="horizon"):
         load_ensemble(models, tiny).predict(plant_for(tiny, 0).state(12))
@@ -82,7 +83,6 @@ def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny,
 
     from service.learning.ensemble import _runs_ensemble
     from service.learning.train import TrainConfig, train_run
-    from tests.conftest import plant_for
 
     for name in ("prepared.npz", "prepared.json"):  # a private copy: the other tests see exactly two runs
         shutil.copy(tiny_nets / name, tmp_path / name)
@@ -97,10 +97,23 @@ def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
     import shutil
 
     from service.learning.dataset import generate
-    from service.learning.train import GRIDS, sweep
     from tests.learning.conftest import TINY
 
     generate(tmp_path / "other", TINY, episodes=3, seed=50, progress=False)
     shutil.copytree(tiny_nets, tmp_path / "nets")
     with pytest.raises(ValueError, match="new --out"):
         sweep(tmp_path / "other", GRIDS / "tiny.yaml", tmp_path / "nets", progress=False)
+
+
+def test_networks_on_the_full_state(tiny_data, tiny, tmp_path):
+    """Method (V): the same sweep reads the full state; the in-memory ensemble predicts valid plans with it."""
+    from service.learning.ensemble import _runs_ensemble
+    from service.learning.reduction import dimension
+
+    out = tmp_path / "full"
+    runs = sweep(tiny_data, GRIDS / "tiny.yaml", out, progress=False, state="full")
+    info = json.loads((out / "prepared.json").read_text())
+    assert info["state"] == "full" and info["input_dim"] == dimension(tiny, info["horizon"], "full")
+    ens = _runs_ensemble(tiny, out, [r["name"] for r in runs])
+    assert ens.state == "full"
+    assert all(check(tiny, c) == [] for c in ens.predict(plant_for(tiny, 0).state(info["horizon"])))
