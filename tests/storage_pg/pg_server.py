@@ -17,13 +17,14 @@ import os
 import pwd
 import secrets
 import shutil
-import socket
 import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from tests.ports import free_port
 
 PREFERRED_MAJOR = 15
 USER = "resched"
@@ -52,10 +53,6 @@ def find_bindir() -> Path:
                       "(.ci/system-deps.sh) or set RESCHED_PG_BINDIR")
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass

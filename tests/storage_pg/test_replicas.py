@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -15,14 +14,12 @@ from pathlib import Path
 
 import pytest
 
+from tests.ports import free_port
+
 REPO = Path(__file__).resolve().parents[2]
 HORIZON = 10
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _env(url: str, port: int, tmp: Path) -> dict[str, str]:
@@ -50,7 +47,7 @@ def replicas(postgres_url, tmp_path):
     procs, urls = [], []
     try:
         for i in range(2):
-            port = _free_port()
+            port = free_port()
             with open(tmp_path / f"replica-{i}.log", "wb") as log:
                 procs.append(subprocess.Popen([*cli, "serve", "--log-level", "warning"], cwd=REPO,
                                               env=_env(postgres_url, port, tmp_path), stdout=log,
