@@ -36,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.set_defaults(func=run_generate)
 
     t = sub.add_parser("train", help="train every configuration of a grid on a dataset")
-    t.add_argument("--data", type=Path, required=True)
+    t.add_argument("--data", type=Path, nargs="+", required=True,
+                   help="dataset directories (several combine: same case, horizon and reduction, distinct seeds)")
     t.add_argument("--grid", type=Path, default=DEFAULT_GRID, help="grid YAML (default: the 64-config grid)")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--state", choices=("reduced", "full"), default="reduced",

@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -151,21 +152,61 @@ def totals(manifest: dict) -> dict:
     return {"episodes": len(manifest["shards"])} | t
 
 
-def load_records(directory: Path, kind: str = "reduced") -> dict[str, np.ndarray]:
-    """The labelled records of a dataset: ``x [R, D]``, ``y [R, M, K]``, ``episode [R]`` (seed), ``s0 [R]``."""
-    manifest = json.loads((directory / MANIFEST).read_text())
+def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, np.ndarray]:
+    """The labelled records of one or more datasets: ``x [R, D]``, ``y [R, M, K]``, ``episode [R]`` (seed), ``s0 [R]``.
+
+    Datasets may differ in how they were solved (e.g. the MILP time limit: only optimal solves are labelled
+    either way), but not in what a record means: case, horizon and reduction must agree, and no episode seed
+    may appear twice (the train/val/test split is by seed). ``manifest`` is the merged manifest; its shard
+    names carry the dataset's folder name when there are several.
+    """
+    dirs = [Path(directories)] if isinstance(directories, (str, Path)) else [Path(d) for d in directories]
+    manifests = [json.loads((d / MANIFEST).read_text()) for d in dirs]
+    merged = _merge(dirs, manifests)
     xs, ys, eps, s0s = [], [], [], []
-    for name in sorted(manifest["shards"]):
-        with np.load(directory / name) as z:
-            if "labelled" not in z:
-                continue
-            keep = z["labelled"]
-            xs.append(z[kind][keep]), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
-            eps.append(np.full(int(keep.sum()), int(z["seed"])))
+    for d, man in zip(dirs, manifests):
+        for name in sorted(man["shards"]):
+            with np.load(d / name) as z:
+                if "labelled" not in z:
+                    continue
+                keep = z["labelled"]
+                xs.append(z[kind][keep]), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                eps.append(np.full(int(keep.sum()), int(z["seed"])))
     if not xs:
-        raise ValueError(f"{directory}: no labelled records")
+        raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records")
     return {"x": np.concatenate(xs), "y": np.concatenate(ys).astype(np.int64), "episode": np.concatenate(eps),
-            "s0": np.concatenate(s0s), "manifest": manifest}
+            "s0": np.concatenate(s0s), "manifest": merged}
+
+
+MEANING = ("case", "horizon", "segments", "segment_length")  # settings that change what a record is
+
+
+def _merge(dirs: list[Path], manifests: list[dict]) -> dict:
+    """One manifest for several datasets; refuses datasets whose records mean different things."""
+    if len(manifests) == 1:
+        return manifests[0]
+    first = manifests[0]
+    seeds: dict[int, Path] = {}
+    shards = {}
+    for d, man in zip(dirs, manifests):
+        if man["case_digest"] != first["case_digest"]:
+            raise ValueError(f"{d}: made for case digest {man['case_digest'][:12]}, {dirs[0]} for "
+                             f"{first['case_digest'][:12]}; datasets of different cases cannot be combined")
+        for key in MEANING:
+            if man["settings"][key] != first["settings"][key]:
+                raise ValueError(f"{d}: settings.{key} = {man['settings'][key]!r}, {dirs[0]} has "
+                                 f"{first['settings'][key]!r}; records of both cannot be combined")
+        for name, sh in man["shards"].items():
+            if sh["seed"] in seeds:
+                raise ValueError(f"{d}: episode seed {sh['seed']} is also in {seeds[sh['seed']]}; "
+                                 "generate with another --seed so the split by episode stays clean")
+            seeds[sh["seed"]] = d
+            shards[f"{d.name}/{name}"] = sh
+    merged = {"format": first["format"], "case": first["case"], "case_digest": first["case_digest"],
+              "settings": {k: first["settings"][k] for k in MEANING}
+              | {"sources": [{"path": str(d), "settings": m["settings"]} for d, m in zip(dirs, manifests)]},
+              "shards": shards}
+    return merged | {"counts": totals(merged)}
 
 
 def dataset_hash(manifest: dict) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from functools import lru_cache
 from pathlib import Path
@@ -76,8 +77,10 @@ def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED
     return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
 
 
-def prepare(data: Path, out: Path, state: str = "reduced") -> dict:
+def prepare(data: Path | Sequence[Path], out: Path, state: str = "reduced") -> dict:
     """Split, fit the normaliser on the training split and write the shared inputs of all runs.
+
+    ``data`` is one dataset directory or several (see :func:`load_records`).
 
     An existing preparation of the same data is kept; one of other data is refused while runs exist,
     because those runs were trained on its split and normalisation.
@@ -90,10 +93,10 @@ def prepare(data: Path, out: Path, state: str = "reduced") -> dict:
             return old
         if any((out / "runs").glob("*/config.json")):
             raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
-                             f"{data} is now {dataset_hash(man)[:12]}; use a new --out")
+                             f"the data is now {dataset_hash(man)[:12]}; use a new --out")
     net = load_case(man["case"])
     if net.digest != man["case_digest"]:
-        raise ValueError(f"{data}: dataset made for case digest {man['case_digest'][:12]}, the case is {net.digest[:12]}")
+        raise ValueError(f"{_names(data)}: dataset made for case digest {man['case_digest'][:12]}, the case is {net.digest[:12]}")
     splits = split_episodes(rec["episode"])
     part = np.select([np.isin(rec["episode"], splits[s]) for s in ("train", "val", "test")], [0, 1, 2])
     norm = Normaliser.fit(rec["x"][part == 0])
@@ -107,13 +110,17 @@ def prepare(data: Path, out: Path, state: str = "reduced") -> dict:
             "class_map": [cm.table() for cm in class_maps(net)], "normaliser": norm.to_json(),
             "split": {k: v.tolist() for k, v in splits.items()},
             "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
-            "dataset": {"path": str(data), "hash": dataset_hash(man), "labelled": int(len(part)),
+            "dataset": {"path": _names(data), "hash": dataset_hash(man), "labelled": int(len(part)),
                         "counts": man.get("counts", {})}}
     if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
-        raise ValueError(f"{data}: state dimension {info['input_dim']} does not fit the case and reduction settings")
+        raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
     return info
+
+
+def _names(data: Path | Sequence[Path]) -> str:
+    return str(data) if isinstance(data, (str, Path)) else ", ".join(map(str, data))
 
 
 @lru_cache(maxsize=2)
@@ -197,7 +204,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     return summary
 
 
-def sweep(data: Path, grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
+def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
           state: str = "reduced") -> list[dict]:
     """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
     from tqdm import tqdm

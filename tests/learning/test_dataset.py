@@ -42,3 +42,27 @@ def test_other_settings_are_refused(tmp_path):
     generate(tmp_path, TINY, episodes=1, progress=False)
     with pytest.raises(ValueError, match="other settings"):
         generate(tmp_path, replace(TINY, steps=4), episodes=1, progress=False)
+
+
+def test_datasets_combine_when_their_records_mean_the_same(tmp_path, tiny_data):
+    other = tmp_path / "short-limit"
+    generate(other, replace(TINY, time_limit=30.0), episodes=2, seed=100, progress=False)
+    one, two = load_records(tiny_data), load_records(other)
+    both = load_records([tiny_data, other])
+    assert np.array_equal(both["x"], np.concatenate([one["x"], two["x"]]))
+    assert np.array_equal(both["episode"], np.concatenate([one["episode"], two["episode"]]))
+    man = both["manifest"]
+    assert len(man["shards"]) == 8 and man["counts"]["labelled"] == len(both["x"])
+    assert [s["settings"]["time_limit"] for s in man["settings"]["sources"]] == [TINY.time_limit, 30.0]
+    assert dataset.dataset_hash(man) not in (dataset.dataset_hash(one["manifest"]), dataset.dataset_hash(two["manifest"]))
+
+
+def test_combining_refuses_repeated_seeds_and_other_reductions(tmp_path, tiny_data):
+    same_seeds = tmp_path / "again"
+    generate(same_seeds, TINY, episodes=1, seed=0, progress=False)
+    with pytest.raises(ValueError, match="seed 0 is also in"):
+        load_records([tiny_data, same_seeds])
+    coarse = tmp_path / "coarse"
+    generate(coarse, replace(TINY, segments=1), episodes=1, seed=50, progress=False)
+    with pytest.raises(ValueError, match="settings.segments"):
+        load_records([tiny_data, coarse])
