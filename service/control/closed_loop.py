@@ -16,10 +16,11 @@ def closed_loop_controller(network: Network, ensemble: Predictor, config: Contro
     controller = Controller(network, ensemble, config)
 
     def control(state: MpcState) -> ControlOutcome:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = controller.decide(state)
         if out.outcome != Outcome.OK:
             raise RuntimeError(f"no schedule at s0={state.s0}: {out.outcome}: {out.reason}")
-        return ControlOutcome(out.decision(), out.source, out.result, time.perf_counter() - t0)
+        return ControlOutcome(out.decision(), out.source, out.result, time.perf_counter() - t0,
+                              time.process_time() - c0)
 
     return control

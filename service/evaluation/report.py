@@ -25,19 +25,21 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     ref = {r["seed"]: r for r in results[REFERENCE]}
     out = {}
     for key, runs in results.items():
-        ep_gap, step_gap, times, sources = [], [], [], []
+        ep_gap, step_gap, times, walls, sources = [], [], [], [], []
         for r in runs:
             base = ref[r["seed"]]
             ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
             for a, b in zip(r["steps"], base["steps"]):
                 step_gap.append(100.0 * (a["stage_cost"] - b["stage_cost"]) / b["stage_cost"])
-            times += [s["time"] for s in r["steps"]]
+            times += [s["cpu"] for s in r["steps"]]
+            walls += [s["time"] for s in r["steps"]]
             sources += [s["source"] for s in r["steps"]]
         n = max(len(sources), 1)
         kinds = sorted(set(sources))
         out[key] = {
             "episodes": len(runs), "steps": len(sources),
             "gap_episode": _summary(ep_gap), "gap_step": _summary(step_gap), "time": _summary(times),
+            "wall": _summary(walls),
             "feasible_before_fallback": sum(not s.startswith("fallback") for s in sources) / n,
             "sources": {k: sources.count(k) / n for k in kinds},
             "raw": {"gap_episode": ep_gap, "gap_step": step_gap, "time": times},
@@ -54,7 +56,7 @@ def _summary(xs) -> dict:
 
 def table(stats: dict[str, dict], methods: list[Method]) -> str:
     """Markdown table: ours (per-step gap, as the paper's samples are steps) beside the paper's figures."""
-    head = ("| method | gap mean % | gap max % | gap std % | time mean s | time max s | time std s | "
+    head = ("| method | gap mean % | gap max % | gap std % | CPU mean s | CPU max s | CPU std s | "
             "feasible before fallback | paper gap mean/max/std % | paper CPU mean/max/std s |\n"
             "|---|---|---|---|---|---|---|---|---|---|\n")
     rows = []
@@ -83,8 +85,8 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.boxplot([stats[k]["raw"]["time"] or [np.nan] for k in keys], tick_labels=keys)
     ax.set_yscale("log")
-    ax.set_ylabel("control time per step, s (log)")
-    ax.set_title("Computation time per method")
+    ax.set_ylabel("CPU time per step, s (log)")
+    ax.set_title("CPU time per method")
     ax.grid(alpha=0.3, which="both")
     paths.append(_save(fig, out / "cpu_time.png"))
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -114,8 +116,8 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
     plots(stats, results, out)
     lines = [f"# Closed-loop evaluation ({scale.get('case')})", "",
              "Scale: " + ", ".join(f"{k} {v}" for k, v in scale.items()), "",
-             "Gap: per step, against (I), on the realised nonlinear index. Time: wall time of the single-threaded "
-             "control call per step. Paper: MODEL.md G.2 (4745 samples, Gurobi, Xeon).", "",
+             "Gap: per step, against (I), on the realised nonlinear index. Time: CPU time of the control call per "
+             "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: MODEL.md G.2 (4745 samples, Gurobi, Xeon).", "",
              table(stats, methods), "", "Decision sources (share of steps):", ""]
     for k, s in stats.items():
         lines.append(f"- {k}: " + ", ".join(f"{src} {100 * v:.1f} %" for src, v in s["sources"].items()))

@@ -27,7 +27,7 @@ def episode_job(job: tuple) -> dict:
     ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast)
     return {
         "method": method.key, "seed": seed, "s0": spec.s0, "cost": ep.cost,
-        "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "source": s.outcome.source,
+        "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu, "source": s.outcome.source,
                    "status": s.outcome.result.status.value, "objective": s.outcome.result.objective}
                   for s in ep.steps],
     }

@@ -31,6 +31,7 @@ class ControlOutcome:
     source: str  # e.g. "milp", "network:3", "fallback:keep_order"
     result: MpcResult  # the solve that produced the decision (its schedule covers the horizon)
     time: float  # s of wall time for the whole control call
+    cpu: float  # s of CPU time of this process during the call: the paper's measure, robust to other load
 
 
 class Controller(Protocol):
@@ -79,12 +80,12 @@ def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: fl
     """Solve the MILP; if it has no solution, fall back to minimum units in the planned order."""
 
     def control(state: MpcState) -> ControlOutcome:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = solve_milp(network, state, time_limit, mip_rel_gap, threads)
         source = "milp"
         if not res.status.feasible:
             res, source = fallback(network, state), "fallback:keep_order"
-        return ControlOutcome(res.decision(), source, res, time.perf_counter() - t0)
+        return ControlOutcome(res.decision(), source, res, time.perf_counter() - t0, time.process_time() - c0)
 
     return control
 

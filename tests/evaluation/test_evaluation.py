@@ -44,6 +44,9 @@ def test_miniature_evaluation_end_to_end(tiny, tmp_path):
     stats = json.loads((tmp_path / "results.json").read_text())
     assert stats["I"]["gap_episode"] == {"mean": 0.0, "max": 0.0, "std": 0.0}
     assert stats["III"]["steps"] == 6
+    steps = [s for runs in results.values() for r in runs for s in r["steps"]]
+    assert all(0 < s["cpu"] for s in steps)  # CPU time of the control call, kept beside its wall time
+    assert stats["I"]["time"]["mean"] == pytest.approx(sum(s["cpu"] for s in steps[:6]) / 6)
     for png in ("gap_distribution.png", "cpu_time.png", "episode_cost.png"):
         assert (tmp_path / png).stat().st_size > 5_000
     # resume: a second call runs nothing new and returns the same results
