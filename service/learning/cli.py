@@ -55,6 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--size", type=int, default=15, help="|I|, networks kept")
     s.add_argument("--seed", type=int, default=100_000, help="first episode seed (keep clear of the dataset's)")
     s.add_argument("--time-limit", type=float, default=240.0)
+    s.add_argument("--reference", type=Path, default=None,
+                   help="JSON file that keeps the MILP's closed-loop results per episode across selections")
     s.add_argument("--out", type=Path, default=Path("models"))
     _parallel(s)
     s.set_defaults(func=run_select)
@@ -93,7 +95,7 @@ def run_select(args) -> int:
     from service.learning.ensemble import select
 
     m = select(args.networks, args.out, args.episodes, args.size, args.seed, args.steps, args.test_episodes,
-               args.time_limit, executor=_executor(args))
+               args.time_limit, executor=_executor(args), reference=args.reference)
     for n in m["networks"]:
         sc = n["scores"]
         print(f"{n['rank']:>2} {n['name']:<32} gap {100 * sc['mean_gap']:6.2f} % (max {100 * sc['max_gap']:6.2f} %)"

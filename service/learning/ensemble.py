@@ -166,11 +166,13 @@ def gaps(costs: list[float], reference: list[float]) -> np.ndarray:
 
 def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: int = 100_000,
            steps: int = 30, test_episodes: int = 0, time_limit: float = 240.0, mip_gap: float = 1e-3,
-           executor: Executor | None = None, progress: bool = True) -> dict:
+           executor: Executor | None = None, progress: bool = True, reference: Path | None = None) -> dict:
     """Rank every trained run by mean closed-loop gap to the MILP on the same episodes; write the best ``size``.
 
     Selection episodes use seeds ``seed ..`` (not the dataset's); ``test_episodes`` more, after them, score
-    the selected ensemble as a whole on held-out episodes.
+    the selected ensemble as a whole on held-out episodes. ``reference`` is a JSON file that keeps the MILP's
+    closed-loop results per episode, so that selecting a second ensemble (e.g. on the full state) on the same
+    episodes does not solve the same MILPs again.
     """
     networks, out = Path(networks), Path(out)
     info = json.loads((networks / "prepared.json").read_text())
@@ -184,7 +186,7 @@ def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: 
     common = (steps, horizon, time_limit, mip_gap)
     methods = [("milp",)] + [("runs", str(networks), (n,)) for n in names]
     executor = executor or LocalExecutor(1)
-    milp, *results = _closed_loop(executor, case, methods, sel_seeds, common, progress, "closed-loop tests")
+    milp, *results = _closed_loop(executor, case, methods, sel_seeds, common, progress, "closed-loop tests", reference)
     scored = []
     for name, r in zip(names, results):
         g = gaps(r["costs"], milp["costs"])
@@ -197,7 +199,7 @@ def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: 
     if test_seeds:
         chosen_names = tuple(n for _, n, _ in chosen)
         ref, ens = _closed_loop(executor, case, [("milp",), ("runs", str(networks), chosen_names)], test_seeds,
-                                common, progress, "held-out test")
+                                common, progress, "held-out test", reference)
         g = gaps(ens["costs"], ref["costs"])
         held_out = {"episodes": len(test_seeds), "seeds": [test_seeds[0], test_seeds[-1]], "steps": ens["steps"],
                     "mean_gap": float(g.mean()), "max_gap": float(g.max()),
@@ -209,15 +211,26 @@ def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: 
 
 
 def _closed_loop(executor: Executor, case: str, methods: list[tuple], seeds: list[int], common: tuple,
-                 progress: bool, desc: str) -> list[dict]:
+                 progress: bool, desc: str, reference: Path | None = None) -> list[dict]:
     """Every method on every seed, one job per (method, episode) so the slow MILP spreads over the workers."""
     from tqdm import tqdm
 
     jobs = [(m[0], case, [s], *common, *m[1:]) for m in methods for s in seeds]
-    got: dict[int, dict] = {}
-    bar = tqdm(total=len(jobs), desc=desc, unit="ep", disable=not progress)
-    for i, r in executor.run(closed_loop_job, jobs):
-        got[i] = r
+    cache = json.loads(reference.read_text()) if reference and reference.exists() else {}
+    digest = load_case(case).digest
+
+    def key(job: tuple) -> str:  # the MILP's result depends on the case, the episode and the settings only
+        return json.dumps([digest, job[2][0], *common])
+
+    got = {i: cache[key(j)] for i, j in enumerate(jobs) if j[0] == "milp" and key(j) in cache}
+    todo = [i for i in range(len(jobs)) if i not in got]
+    bar = tqdm(total=len(todo), desc=desc, unit="ep", disable=not progress)
+    for i, r in executor.run(closed_loop_job, [jobs[i] for i in todo]):
+        got[todo[i]] = r
+        if reference and jobs[todo[i]][0] == "milp":
+            cache[key(jobs[todo[i]])] = r
+            reference.parent.mkdir(parents=True, exist_ok=True)
+            reference.write_text(json.dumps(cache))
         bar.update(1)
     bar.close()
     out = []

@@ -117,3 +117,21 @@ def test_networks_on_the_full_state(tiny_data, tiny, tmp_path):
     ens = _runs_ensemble(tiny, out, [r["name"] for r in runs])
     assert ens.state == "full"
     assert all(check(tiny, c) == [] for c in ens.predict(plant_for(tiny, 0).state(info["horizon"])))
+
+
+def test_selection_reuses_the_milp_reference_of_the_same_episodes(tiny_nets, tmp_path, monkeypatch):
+    from service.learning import ensemble
+
+    ref = tmp_path / "reference.json"
+    first = select(tiny_nets, tmp_path / "a", episodes=2, size=2, steps=3, test_episodes=1, progress=False,
+                   reference=ref)
+    assert len(json.loads(ref.read_text())) == 3  # two selection episodes and one held-out
+    kinds = []
+    real = ensemble.closed_loop_job
+    monkeypatch.setattr(ensemble, "closed_loop_job", lambda job: kinds.append(job[0]) or real(job))
+    again = select(tiny_nets, tmp_path / "b", episodes=2, size=2, steps=3, test_episodes=1, progress=False,
+                   reference=ref)
+    assert "milp" not in kinds and kinds.count("runs") == 2 * 2 + 1
+    assert again["selection"]["milp_costs"] == first["selection"]["milp_costs"]
+    longer = select(tiny_nets, tmp_path / "c", episodes=2, size=2, steps=4, progress=False, reference=ref)
+    assert kinds.count("milp") == 2 and len(longer["selection"]["milp_costs"]) == 2  # other settings: solved anew
