@@ -13,6 +13,7 @@ from starlette.background import BackgroundTask
 from service.api import reschedule as usecase
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.problems import MEDIA_TYPE, ProblemError
+from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
 from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
@@ -44,7 +45,7 @@ def admit(rt: RuntimeDep) -> None:
              responses={200: {"model": RescheduleResponse, "description": "a schedule (status ok), or none with the "
                               "reason (status infeasible or budget_exhausted)"},
                         401: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM, 429: PROBLEM, 503: PROBLEM})
-async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> JSONResponse:
+async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONResponse:
     """Reschedule the network from this state: the decision to apply now and the whole window."""
     if rt.state != ModelState.READY or rt.controller is None:
         raise _not_ready(rt)
@@ -64,7 +65,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> JSONRespons
             except RuntimeError:  # shutting down
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
-    return JSONResponse(body, background=task)
+    return FastJSONResponse(body, background=task)
 
 
 def _stored(rt: Runtime, schedule_id: str) -> dict:
@@ -76,9 +77,9 @@ def _stored(rt: Runtime, schedule_id: str) -> dict:
 
 @router.get("/schedules/{schedule_id}", dependencies=[ReadAuth], response_model=None, tags=["control"],
             responses={200: {"model": RescheduleResponse}, 404: PROBLEM})
-def get_schedule(schedule_id: str, rt: RuntimeDep) -> JSONResponse:
+def get_schedule(schedule_id: str, rt: RuntimeDep) -> FastJSONResponse:
     """A stored answer, as it was served (timings of persist and total are null in the stored copy)."""
-    return JSONResponse(_stored(rt, schedule_id))
+    return FastJSONResponse(_stored(rt, schedule_id))
 
 
 @router.get("/schedules/{schedule_id}/diagram.svg", dependencies=[ReadAuth], tags=["control"],

@@ -14,6 +14,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from enum import StrEnum
 
+from service.api.codec import integers_from_body
 from service.control.controller import ControlConfig, Controller
 from service.control.ensemble import EmptyEnsemble, Predictor, load_predictor
 from service.mpc.episode import EpisodeSpec
@@ -81,6 +82,7 @@ class Runtime:
             self.controller = Controller(self.network, predictor, ControlConfig(
                 budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
                 warm_across_requests=s.warm_across_requests))
+            self._restore_previous_plan()
             self.state = ModelState.WARMING
             t = time.perf_counter()
             spec = EpisodeSpec.draw(self.network, 0)
@@ -94,6 +96,20 @@ class Runtime:
             log.error("model registry failed: %s", self.error)
         finally:
             self.refresh_ready()
+
+    def _restore_previous_plan(self) -> None:
+        """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
+        previous plan, survives a restart. Best effort: another case or horizon, or a database error, is skipped."""
+        try:
+            body = self.repo.last_ok_response()
+            if body is None or body.get("horizon") != self.settings.horizon or body.get("schedule") is None:
+                return
+            integers = integers_from_body(self.network, body)
+        except Exception as exc:  # noqa: BLE001 - without it the ladder starts from the initial plan, as before
+            log.warning("previous plan not restored: %s: %s", type(exc).__name__, exc)
+            return
+        self.controller.restore(int(body["s0"]), integers, self.settings.horizon)
+        log.info("previous plan restored from the decision for s0=%d", body["s0"])
 
     def db_ok(self) -> bool:
         return ping(self.engine)

@@ -103,6 +103,12 @@ class Controller:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
 
+    def restore(self, s0: int, integers: Integers, horizon: int) -> None:
+        """Take ``integers`` answered for ``s0`` as the previous plan (fallback (a)), e.g. the last stored decision
+        after a restart; a plan already remembered by this process wins."""
+        with self._lock:
+            self._previous.setdefault(horizon, (s0, integers))
+
     # ------------------------------------------------------------------------------------------ the call
 
     def decide(self, state: MpcState, record: bool = True, budget_s: float | None = None) -> ControlResult:

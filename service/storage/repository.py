@@ -87,6 +87,13 @@ class Repository:
                 return found
         return Stored(decision.id, decision.response)
 
+    def last_ok_response(self) -> dict | None:
+        """The response of the latest stored decision with a schedule (status ok), or None."""
+        with self.sessions() as s:
+            row = s.scalars(select(DecisionRecord).where(DecisionRecord.status == "ok")
+                            .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
+            return None if row is None else row.response
+
     def get_decision(self, decision_id: str) -> dict | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)

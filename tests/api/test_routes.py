@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from tests.control.control_support import FixedPredictor
+from service.api.codec import decision_from_body, integers_from_body, state_to_body
 from service.api.version import API_VERSION
+from service.control.fallback import initial_plan, shifted_plan
+from service.mpc.episode import EpisodeSpec, scenario
+from service.mpc.plant import Plant
 
 PROBLEM = "application/problem+json"
 
@@ -197,3 +202,25 @@ def test_a_broken_ensemble_fails_readiness_and_says_why(tmp_path, database_url, 
         r = c.get("/readyz")
         assert r.status_code == 503 and r.json()["models"] == "failed"
         assert post(c, plant_body(tiny)).json()["type"] == "/problems/not-ready"
+
+
+def test_previous_plan_survives_a_restart(tmp_path, database_url, tiny):
+    """Fallback (a) shifts the previous answer: after a restart the last stored decision is that answer."""
+    spec = EpisodeSpec.draw(tiny, 2)
+    plant = Plant(tiny, scenario(tiny, spec)[0], spec.s0, spec.depot)
+    with make_client(tmp_path, database_url, predictor=FixedPredictor(tiny, [1])) as c:
+        wait_ready(c)
+        first = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+    assert first["provenance"]["source"] == "network:0"
+    plant.apply(decision_from_body(tiny, first))
+    expected = shifted_plan(tiny, integers_from_body(tiny, first), HORIZON)
+    assert not same_plan(expected, initial_plan(tiny, HORIZON))  # else a restored plan looks like none
+    with make_client(tmp_path, database_url) as c:  # no ensemble now: straight to the fallback ladder
+        wait_ready(c)
+        second = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+    assert second["s0"] == first["s0"] + 1 and second["provenance"]["source"] == "fallback:shift"
+    assert same_plan(integers_from_body(tiny, second), expected)
+
+
+def same_plan(a, b) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(a.units + a.order, b.units + b.order))

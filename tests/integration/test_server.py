@@ -1,6 +1,9 @@
 """The real server (uvicorn on 127.0.0.1, a free port) driven over HTTP with httpx."""
 
 import json
+import signal
+import threading
+import time
 
 import httpx
 import numpy as np
@@ -169,3 +172,40 @@ def test_beijing_two_steps(tmp_path):
                 assert check_plant(net, plant) == []
     finally:
         s.stop()
+
+
+def test_sigterm_finishes_the_request_in_flight(tmp_path):
+    """Graceful shutdown: a POST still being solved when SIGTERM arrives gets its 200, and its decision is stored
+    (read back after a restart on the same SQLite file). A cold Beijing LP at N_p = 80 (~0.7 s) keeps it in flight."""
+    env = {"RESCHED_CASE": "beijing", "RESCHED_HORIZON": "80", "RESCHED_DATA_DIR": str(tmp_path / "data"),
+           "RESCHED_MODELS_DIR": str(tmp_path / "no-models"), "RESCHED_WARM_ACROSS_REQUESTS": "false"}
+    net = load_case("beijing")
+    spec = EpisodeSpec.draw(net, 0)
+    body = state_to_body(net, Plant(net, scenario(net, spec)[0], spec.s0, spec.depot).state(80))
+    s = Server(env, tmp_path / "a.log").start()
+    done = {}
+
+    def send():
+        done["response"] = httpx.post(s.url + "/reschedule", json=body, timeout=120)
+        done["at"] = time.monotonic()
+
+    try:
+        s.wait_ready(120)
+        client = threading.Thread(target=send)
+        client.start()
+        time.sleep(0.2)  # the body is parsed within milliseconds
+        signalled = time.monotonic()
+        s.proc.send_signal(signal.SIGTERM)
+        client.join(120)
+        assert s.proc.wait(60) in GRACEFUL
+    finally:
+        s.stop()
+    r = done["response"]
+    assert done["at"] > signalled, "the request finished before SIGTERM: nothing was in flight"
+    assert r.status_code == 200 and r.json()["status"] == "ok", r.text[:500]
+    s2 = Server(env, tmp_path / "b.log").start()
+    try:
+        stored = httpx.get(f"{s2.url}/schedules/{r.json()['schedule_id']}")
+        assert stored.status_code == 200 and stored.json()["decision"] == r.json()["decision"]
+    finally:
+        s2.stop()

@@ -1,3 +1,4 @@
+import dataclasses
 from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timezone
 
@@ -77,3 +78,16 @@ def test_shadow_gap_is_stored(repo):
     repo.save(None, now(), "0" * 64, {}, decision("f" * 32))
     repo.set_shadow("f" * 32, 1.0, 0.5)
     assert repo.shadow("f" * 32) == (1.0, 0.5)
+
+
+def test_last_ok_response_is_the_latest_schedule(repo):
+    assert repo.last_ok_response() is None
+    for i, status in (("a" * 32, "ok"), ("b" * 32, "ok"), ("c" * 32, "infeasible")):
+        repo.save(None, now(), body_hash({"i": i}), {"i": i}, decision(i, status))
+    assert repo.last_ok_response() == {"schedule_id": "b" * 32}
+
+
+def test_json_columns_keep_full_float_precision(repo):
+    x = [0.1 + 0.2, 1 / 3, 8640.000000001, 1e16]
+    repo.save(None, now(), body_hash({"x": x}), {"x": x}, dataclasses.replace(decision("d" * 32), response={"x": x}))
+    assert repo.get_decision("d" * 32) == {"x": x}
