@@ -14,9 +14,8 @@ import time
 import highspy
 import numpy as np
 
-from service.errors import StateError
-from service.mpc.problem import Problem
-from service.mpc.results import LineSchedule, MpcResult, Status
+from service.mpc.problem import Problem, integer_values, schedule
+from service.mpc.results import MpcResult, Status
 from service.mpc.state import Integers
 
 
@@ -34,6 +33,9 @@ def _quiet_first_instance() -> None:
 
 
 _quiet_first_instance()
+# Dual simplex options of a solve started from a given basis (see HighsModel.set_basis): Devex pricing and
+# no cost perturbation.
+WARM_OPTIONS = {"simplex_dual_edge_weight_strategy": 1, "dual_simplex_cost_perturbation_multiplier": 0.0}
 _HS = highspy.HighsModelStatus
 _STATUS = {
     _HS.kOptimal: Status.OPTIMAL,
@@ -93,8 +95,17 @@ class HighsModel:
         return self._run(milp=False, integers=integers)
 
     def set_basis(self, basis) -> None:
-        """Start the next LP solve from a basis of an earlier model with the same layout."""
-        self.highs.setBasis(basis)
+        """Start the next LP solve from a basis of an earlier model with the same layout.
+
+        Also switches the dual simplex to the pricing of :data:`WARM_OPTIONS`: from a given basis HiGHS' default
+        (dual steepest edge, cost perturbation) spends more on initial weights and the perturbation clean-up
+        than the few hundred iterations of a consecutive state need (on Beijing p50 80 -> 41 ms, same objective).
+        A cold solve keeps the defaults.
+        """
+        if self.highs.setBasis(basis) == highspy.HighsStatus.kError:
+            raise ValueError("HiGHS refused the basis (a different layout?)")
+        for name, value in WARM_OPTIONS.items():
+            self.highs.setOptionValue(name, value)
 
     def basis(self):
         return self.highs.getBasis()
@@ -102,16 +113,7 @@ class HighsModel:
     # ---------------------------------------------------------------------------------------- helpers
 
     def _integer_values(self, integers: Integers) -> tuple[np.ndarray, np.ndarray]:
-        idx, val = [], []
-        for m, lay in enumerate(self.problem.layout):
-            u = np.asarray(integers.units[m])
-            o = np.asarray(integers.order[m])
-            if u.shape != lay.units.shape or o.shape != lay.order.shape:
-                raise StateError(f"integers of line {m}: shapes {u.shape}, {o.shape}; expected "
-                                 f"{lay.units.shape} (units) and {lay.order.shape} (order)")
-            idx += [lay.units, lay.order.ravel()]
-            val += [u.astype(float), o.ravel().astype(float)]
-        return np.concatenate(idx).astype(np.int32), np.concatenate(val)
+        return integer_values(self.problem, integers)
 
     def _run(self, milp: bool, integers: Integers | None = None) -> MpcResult:
         h = self.highs
@@ -130,30 +132,9 @@ class HighsModel:
             return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
         x = np.asarray(h.getSolution().col_value)
         lines, ints = self._extract(x, integers)
-        return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes)
+        return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
+                         primal=x)
 
     def _extract(self, x: np.ndarray, integers: Integers | None):
-        p = self.problem
-        lines, units_all, order_all = [], [], []
-        for lay in p.layout:
-            u = np.rint(x[lay.units]).astype(int)
-            o = np.rint(x[lay.order]).astype(int)
-            units_all.append(u)
-            order_all.append(o)
-            full_units = np.where(lay.comp_col >= 0, np.concatenate([[0], u])[lay.comp_col + 1], lay.comp_const)
-            B = {k: x[v] for k, v in lay.blocks.items()}
-            lines.append(LineSchedule(
-                first=lay.first,
-                departure=B["d"] + p.t_ref,
-                arrival=B["a"] + p.t_ref,
-                running=B["r"],
-                units=full_units.astype(int),
-                waiting=B["n"],
-                before=B["nb"],
-                boarded=B["dep"],
-                arrived=B["arr"],
-                transferred=B["tr"],
-            ))
-        ints = integers if integers is not None else Integers(tuple(units_all), tuple(order_all))
-        return tuple(lines), ints
-
+        lines, ints = schedule(self.problem, x)
+        return lines, integers if integers is not None else ints

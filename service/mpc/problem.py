@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service.mpc.state import HISTORY, MpcState
+from service.errors import StateError
+from service.mpc.results import LineSchedule
+from service.mpc.state import HISTORY, Integers, MpcState
 from service.network.case import Line, Network
 
 EPS = 1e-3  # s, margin for strict time inequalities
@@ -37,6 +39,7 @@ class LineLayout:
     comp_col: np.ndarray  # [P, N] index f of the units column giving the run's composition, or -1
     comp_const: np.ndarray  # [P, N] the known composition where comp_col == -1
     return_index: np.ndarray  # [K, C] local service at platform P-1 of each return candidate
+    scheduled: np.ndarray  # [P, N] planned departures d_pre, s from t_ref (the nonlinear cost's reference)
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,8 @@ class _Builder:
 
     def csc(self):
         r, c, v = (np.concatenate(x) for x in (self.rows, self.cols, self.vals))
-        order = np.lexsort((r, c))
+        # Column-major order by one int64 key: a stable sort of it equals np.lexsort((r, c)), several times faster.
+        order = np.argsort(c.astype(np.int64) * max(self.nrow, 1) + r, kind="stable")
         r, c, v = r[order], c[order], v[order]
         # Sum repeated (row, col) entries (e.g. a unit dispatched and returned within one inventory row).
         new = np.ones(r.size, bool)
@@ -178,7 +182,7 @@ def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref:
     order = b.columns((K, len(ln.return_lag)), 0.0, 1.0)
     comp_col, comp_const = compositions(ln, np.asarray(ls.units), N)
     ret = (k_all[HISTORY:, None] - np.asarray(ln.return_lag)[None, :] + ln.window_shift[P - 1])  # [K, C]
-    return LineLayout(cols, units, order, first, comp_col, comp_const, ret), dpre
+    return LineLayout(cols, units, order, first, comp_col, comp_const, ret, dpre), dpre
 
 
 def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: list[LineLayout], dpre: np.ndarray,
@@ -338,3 +342,41 @@ def build_problem(network: Network, state: MpcState) -> Problem:
         t_ref=t_ref,
         horizon=state.horizon,
     )
+
+
+def integer_values(problem: Problem, integers: Integers) -> tuple[np.ndarray, np.ndarray]:
+    """(integer column indices, values) of ``integers``: how every solver fixes them by bounds."""
+    idx, val = [], []
+    for m, lay in enumerate(problem.layout):
+        u = np.asarray(integers.units[m])
+        o = np.asarray(integers.order[m])
+        if u.shape != lay.units.shape or o.shape != lay.order.shape:
+            raise StateError(f"integers of line {m}: shapes {u.shape}, {o.shape}; expected "
+                             f"{lay.units.shape} (units) and {lay.order.shape} (order)")
+        idx += [lay.units, lay.order.ravel()]
+        val += [u.astype(float), o.ravel().astype(float)]
+    return np.concatenate(idx).astype(np.int32), np.concatenate(val)
+
+
+def schedule(problem: Problem, x: np.ndarray) -> tuple[tuple[LineSchedule, ...], Integers]:
+    """The window schedule and the integers of a column vector ``x`` (times back on the case's clock)."""
+    lines, units_all, order_all = [], [], []
+    for lay in problem.layout:
+        u = np.rint(x[lay.units]).astype(int)
+        units_all.append(u)
+        order_all.append(np.rint(x[lay.order]).astype(int))
+        full_units = np.where(lay.comp_col >= 0, np.concatenate([[0], u])[lay.comp_col + 1], lay.comp_const)
+        B = {k: x[v] for k, v in lay.blocks.items()}
+        lines.append(LineSchedule(
+            first=lay.first,
+            departure=B["d"] + problem.t_ref,
+            arrival=B["a"] + problem.t_ref,
+            running=B["r"],
+            units=full_units.astype(int),
+            waiting=B["n"],
+            before=B["nb"],
+            boarded=B["dep"],
+            arrived=B["arr"],
+            transferred=B["tr"],
+        ))
+    return tuple(lines), Integers(tuple(units_all), tuple(order_all))

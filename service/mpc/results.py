@@ -62,6 +62,7 @@ class MpcResult:
     mip_gap: float | None = None  # relative gap reported by HiGHS (MILP only)
     nodes: int | None = None
     build_time: float = 0.0  # s, problem assembly in numpy
+    primal: np.ndarray | None = None  # column values in the Problem's layout: a start point for the NLP
 
     def decision(self) -> Decision:
         """The first free service (local k = 2) on every platform: what the plant applies now."""

@@ -1,11 +1,12 @@
 """A miniature evaluation on the tiny case runs end to end; (I) has zero gap; costs recompute from the plant."""
 
+import importlib.util
 import json
 
 import numpy as np
 import pytest
 
-from service.evaluation.methods import Method
+from service.evaluation.methods import MINLP_HOPELESS, NO_CASADI, Method
 from service.evaluation.report import write_report
 from service.evaluation.run import evaluate
 from service.mpc.checker import check_plant, planned
@@ -35,7 +36,7 @@ def test_realised_cost_recomputes_from_the_trajectory(tiny):
 
 def test_miniature_evaluation_end_to_end(tiny, tmp_path):
     methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), Method("III", "(III) MILP", "milp", 60.0, 1e-2),
-               Method("II", "(II) MINLP", "nlp")]
+               Method("II", "(II) MINLP", "minlp")]
     results = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
     assert set(results) == {"I", "III"}  # II is reported as not run
     path = write_report(results, methods, tmp_path, {"case": "tiny", "episodes": 2})
@@ -52,6 +53,37 @@ def test_miniature_evaluation_end_to_end(tiny, tmp_path):
     # resume: a second call runs nothing new and returns the same results
     again = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
     assert again == results
+
+
+@pytest.mark.skipif(importlib.util.find_spec("casadi") is None, reason=NO_CASADI)
+def test_learning_plus_nlp_in_a_miniature_evaluation(tiny, tiny_models, tmp_path):
+    models = str(tiny_models)
+    vi = Method("VI", "(VI) learning + NLP", "nlp", 60.0, models=models)
+    vii = Method("VII", "(VII) learning + LP", "learned", 60.0, models=models)
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), vi, vii,
+               Method("IV", "(IV) learning + NLP, full state", "nlp", 60.0, models=None)]
+    assert methods[-1].unavailable() == "no ensemble manifest at None"
+    results = evaluate("tiny", methods, [1], steps=3, horizon=10, out=tmp_path, progress=False)
+    assert set(results) == {"I", "VI", "VII"}
+    nlp_steps, lp_steps = results["VI"][0]["steps"], results["VII"][0]["steps"]
+    assert len(nlp_steps) == 3 and all(s["source"].endswith("+nlp") and s["cpu"] > 0 for s in nlp_steps)
+    assert nlp_steps[0]["source"] == lp_steps[0]["source"] + "+nlp"  # the same network answers the same state
+    text = write_report(results, methods, tmp_path, {"case": "tiny", "episodes": 1}).read_text()
+    assert "| (VI) learning + NLP |" in text and "(IV) learning + NLP, full state | not run:" in text
+    # the applied NLP decisions pass the checker in the plant, and the realised cost recomputes
+    ep = episode(tiny, vi.controller(tiny), EpisodeSpec.draw(tiny, 1), steps=3, horizon=10)
+    assert check_plant(tiny, ep.plant) == []
+    assert recompute_cost(tiny, ep.plant) == pytest.approx(ep.cost, rel=1e-9)
+    assert ep.cost == pytest.approx(results["VI"][0]["cost"], rel=1e-9)
+
+
+def test_nonlinear_methods_say_why_they_do_not_run(monkeypatch):
+    minlp = Method("II", "(II) MINLP", "minlp")
+    assert minlp.unavailable() in (MINLP_HOPELESS, NO_CASADI)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "casadi" else real(name, *a))
+    assert Method("VI", "(VI)", "nlp", models="models").unavailable() == "casadi not installed (pip install '.[nlp]')"
+    assert minlp.unavailable() == NO_CASADI
 
 
 def test_scaling_table_and_plot(tiny, tmp_path):

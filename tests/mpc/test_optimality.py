@@ -1,4 +1,5 @@
-"""LP/MILP optimality: brute force over the integers of a short tiny instance; warm = cold; objective = cost."""
+"""LP/MILP optimality: brute force over the integers of a short tiny instance; warm = cold (also from the previous
+state's basis); objective = cost."""
 
 import itertools
 
@@ -8,6 +9,7 @@ import pytest
 from service.mpc.checker import check_window
 from service.mpc.cost import linear_cost
 from service.mpc.heuristics import keep_order
+from service.mpc.highs import WARM_OPTIONS
 from service.mpc.solve import LpSession, solve_lp, solve_milp
 from service.mpc.state import Integers
 from tests.conftest import plant_for
@@ -77,3 +79,40 @@ def test_mip_start_is_accepted_and_keeps_the_optimum(tiny):
     plain = solve_milp(tiny, state, mip_rel_gap=0.0)
     started = solve_milp(tiny, state, mip_rel_gap=0.0, start=keep_order(tiny, 8, 2))
     assert started.status == "optimal" and started.objective == pytest.approx(plain.objective, rel=1e-9)
+
+
+def test_warm_start_from_the_previous_state_equals_cold(beijing):
+    """The controller starts each request from the previous request's basis (with the warm pricing options):
+    over consecutive closed-loop states that start gives the cold objective for every candidate."""
+    net = beijing
+    plant = plant_for(net, 3)
+    candidates = [keep_order(net, 40, 2), keep_order(net, 40, 3), keep_order(net, 40, 1)]
+    basis = None
+    feasible = 0
+    for _ in range(4):
+        state = plant.state(40)
+        applied = None
+        for ints in candidates:
+            cold = solve_lp(net, state, ints)
+            session = LpSession(net, state)
+            if basis is not None:
+                session.model.set_basis(basis)
+                assert all(session.model.highs.getOptionValue(k)[1] == v for k, v in WARM_OPTIONS.items())
+            warm = session.solve(ints)
+            assert warm.status == cold.status
+            if cold.status.feasible:
+                feasible += 1
+                assert warm.objective == pytest.approx(cold.objective, rel=1e-7)
+                assert check_window(net, state, warm) == []
+                if applied is None:
+                    applied, basis = warm, session.model.basis()
+        assert applied is not None, "no candidate feasible: pick other integers for this test"
+        plant.apply(applied.decision())
+    assert feasible >= 4
+
+
+def test_a_basis_of_another_layout_is_refused(tiny, beijing, beijing_state):
+    small = LpSession(tiny, plant_for(tiny, 0).state(8))
+    small.solve(keep_order(tiny, 8, 2))
+    with pytest.raises(ValueError, match="basis"):
+        LpSession(beijing, beijing_state).model.set_basis(small.model.basis())

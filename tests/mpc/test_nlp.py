@@ -1,0 +1,70 @@
+"""The fixed-integer NLP (Ipopt): feasible under the independent checker, its objective is the nonlinear index
+recomputed from its own schedule, and it is never worse than the LP's plan with the same integers."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from service.mpc.checker import check_window, planned
+from service.mpc.cost import nonlinear_cost
+from service.mpc.heuristics import keep_order
+from service.mpc.solve import solve_lp, solve_milp
+from tests.conftest import plant_for
+
+pytest.importorskip("casadi", reason="casadi not installed (pip install '.[nlp]')")
+
+from service.mpc.nlp import solve_nlp
+
+H = 8
+
+
+def recomputed_nonlinear(network, result) -> float:
+    """MODEL.md B.6 over the free services of every platform, with the checker's own planned timetable."""
+    total = 0.0
+    for m, (ln, s) in enumerate(zip(network.lines, result.lines)):
+        P, N = s.departure.shape
+        dpre, _ = planned(network, m, int(s.first.max()) + N + 1)
+        j = s.first[:, None] + np.arange(N)[None, :]
+        sched, nxt = np.take_along_axis(dpre, j, 1), np.take_along_axis(dpre, j + 1, 1)
+        units = np.where(np.arange(P)[:, None] < P - 1, s.units, 0)
+        k = slice(2, None)
+        total += nonlinear_cost(network.cost, s.departure[:, k], sched[:, k], nxt[:, k], s.waiting[:, k],
+                                s.left[:, k], units[:, k], ln.energy[:, None])
+    return total
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_nlp_improves_the_lp_plan_on_the_nonlinear_index(tiny, seed):
+    state = plant_for(tiny, seed).state(H)
+    ints = solve_milp(tiny, state).integers
+    lp = solve_lp(tiny, state, ints)
+    nlp = solve_nlp(tiny, state, ints, start=lp)
+    assert nlp.status == "optimal" and nlp.integers is ints
+    assert check_window(tiny, state, nlp) == []
+    assert recomputed_nonlinear(tiny, nlp) == pytest.approx(nlp.objective, rel=1e-9)
+    lp_cost = recomputed_nonlinear(tiny, lp)
+    assert nlp.objective <= lp_cost + 1e-6
+    assert nlp.objective < 0.99 * lp_cost  # the tiny case leaves room: Ipopt moves departures earlier
+    # MODEL.md I.3: the linear index pushes departures late, the nonlinear one does not
+    k = slice(2, None)
+    assert nlp.lines[0].departure[:, k].mean() < lp.lines[0].departure[:, k].mean()
+    # the decision the plant applies is the NLP's, with the same compositions
+    assert nlp.decision().units == lp.decision().units
+
+
+def test_without_a_start_the_lp_is_solved_first(tiny):
+    state = plant_for(tiny, 2).state(H)
+    ints = keep_order(tiny, H, 2)
+    cold = solve_nlp(tiny, state, ints)
+    started = solve_nlp(tiny, state, ints, start=solve_lp(tiny, state, ints))
+    assert cold.status.feasible and check_window(tiny, state, cold) == []
+    assert cold.objective == pytest.approx(started.objective, rel=1e-6)
+
+
+def test_an_infeasible_state_stays_infeasible(tiny):
+    state = plant_for(tiny, 0).state(H)
+    ls = state.lines[0]  # arrivals asked for long before the history departures: no schedule exists
+    state = dataclasses.replace(state, lines=(dataclasses.replace(ls, planned_arrival=ls.planned_arrival - 5000.0),))
+    res = solve_nlp(tiny, state, keep_order(tiny, H, 2))
+    assert res.status == "infeasible" and res.lines is None
