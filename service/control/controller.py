@@ -112,7 +112,8 @@ class Controller:
     # ------------------------------------------------------------------------------------------ the call
 
     def decide(self, state: MpcState, record: bool = True, budget_s: float | None = None) -> ControlResult:
-        """Answer one state. ``record=False`` (warm-up) leaves the previous plan and basis untouched.
+        """Answer one state. ``record=False`` (warm-up) leaves the previous plan untouched; its basis is kept
+        only while there is none, so the first real request starts warm too.
 
         Raises :class:`StateError` for a state that does not fit the network (nothing else on purpose).
         """
@@ -142,8 +143,8 @@ class Controller:
         def finish(outcome, source, res, tried, reason=None, model=None):
             timings["solve"] = clock() - t2
             out = ControlResult(outcome, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason)
-            if record and outcome == Outcome.OK:
-                self._remember(state, res, model)
+            if outcome == Outcome.OK and (record or state.horizon not in self._basis):
+                self._remember(state, res, model, plan=record)
             return out
 
         # --- the ensemble
@@ -234,7 +235,7 @@ class Controller:
                 out.append((rank, res, model))
         return out
 
-    def _remember(self, state: MpcState, res: MpcResult, model: HighsModel | None) -> None:
+    def _remember(self, state: MpcState, res: MpcResult, model: HighsModel | None, plan: bool = True) -> None:
         basis = None
         if model is not None and model.mode == "lp" and self.config.warm_across_requests:
             try:
@@ -242,6 +243,7 @@ class Controller:
             except Exception:  # noqa: BLE001
                 basis = None
         with self._lock:
-            self._previous[state.horizon] = (state.s0, res.integers)
+            if plan:
+                self._previous[state.horizon] = (state.s0, res.integers)
             if basis is not None:
                 self._basis[state.horizon] = basis

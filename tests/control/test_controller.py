@@ -127,3 +127,15 @@ def test_a_state_that_does_not_fit_raises(tiny, plant_state):
 
     with pytest.raises(StateError):
         Controller(tiny, EmptyEnsemble()).decide(dataclasses.replace(plant_state, lines=()))
+
+
+def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
+    """The first real request starts warm from the warm-up's LP, but the warm-up is not a previous answer."""
+    ctl = Controller(tiny, FixedPredictor(tiny, [2]))
+    assert ctl.decide(plant_state, record=False).outcome == Outcome.OK
+    assert HORIZON in ctl._basis and ctl._previous == {}
+    kept = ctl._basis[HORIZON]
+    ctl.decide(plant_state, record=False)
+    assert ctl._basis[HORIZON] is kept  # only while there is none
+    ctl.decide(plant_state)
+    assert ctl._previous[HORIZON][0] == plant_state.s0 and ctl._basis[HORIZON] is not kept
