@@ -28,7 +28,8 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
         ep_gap, step_gap, times, walls, sources = [], [], [], [], []
         for r in runs:
             base = ref[r["seed"]]
-            ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
+            if not r.get("aborted") and not base.get("aborted"):  # whole-episode costs compare only when complete
+                ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
             for a, b in zip(r["steps"], base["steps"]):
                 step_gap.append(100.0 * (a["stage_cost"] - b["stage_cost"]) / b["stage_cost"])
             times += [s["cpu"] for s in r["steps"]]
@@ -38,6 +39,7 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
         kinds = sorted(set(sources))
         out[key] = {
             "episodes": len(runs), "steps": len(sources),
+            "aborted": {r["seed"]: r["aborted"] for r in runs if r.get("aborted")},
             "gap_episode": _summary(ep_gap), "gap_step": _summary(step_gap), "time": _summary(times),
             "wall": _summary(walls),
             "feasible_before_fallback": sum(not s.startswith("fallback") for s in sources) / n,
@@ -121,6 +123,11 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
              table(stats, methods), "", "Decision sources (share of steps):", ""]
     for k, s in stats.items():
         lines.append(f"- {k}: " + ", ".join(f"{src} {100 * v:.1f} %" for src, v in s["sources"].items()))
+    aborted = [(k, seed, why) for k, st in stats.items() for seed, why in st["aborted"].items()]
+    if aborted:
+        lines += ["", "Episodes ended early because the controller found no schedule (their steps so far count in the "
+                  "per-step figures, not in the per-episode ones):", ""]
+        lines += [f"- {k}, episode {seed}: {why}" for k, seed, why in aborted]
     lines += ["", "Per-episode gap (whole-episode cost):", ""]
     for k, s in stats.items():
         g = s["gap_episode"]

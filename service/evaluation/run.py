@@ -19,17 +19,28 @@ from service.network.case import load_case
 
 
 def episode_job(job: tuple) -> dict:
-    """Run one method on one episode; returns per-step realised costs, times and sources."""
+    """Run one method on one episode; returns per-step realised costs, times and sources.
+
+    A controller that finds no schedule ends the episode there: the steps so far are kept and ``aborted``
+    says why, so one failed episode does not cost the other jobs' results.
+    """
     method_dict, case, seed, steps, horizon = job
     method = Method(**method_dict)
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
-    ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast)
+    records = []
+    aborted = None
+    try:
+        episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=records.append)
+    except RuntimeError as exc:  # the controller's "no schedule" (closed_loop_controller, fallback)
+        aborted = str(exc)
     return {
-        "method": method.key, "seed": seed, "s0": spec.s0, "cost": ep.cost,
-        "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu, "source": s.outcome.source,
-                   "status": s.outcome.result.status.value, "objective": s.outcome.result.objective}
-                  for s in ep.steps],
+        "method": method.key, "seed": seed, "s0": spec.s0, "cost": float(sum(s.stage_cost for s in records)),
+        "aborted": aborted,
+        "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
+                   "source": s.outcome.source, "status": s.outcome.result.status.value,
+                   "objective": s.outcome.result.objective}
+                  for s in records],
     }
 
 

@@ -104,3 +104,29 @@ def test_restrict_keeps_only_links_between_kept_lines(beijing):
     assert [ln.code for ln in one.lines] == ["L13"] and one.transfers == ()
     two = restrict(beijing, ["LC", "L13"])
     assert {(t.line, t.src_line) for t in two.transfers} == {(0, 1), (1, 0)}
+
+
+def test_an_episode_without_a_schedule_is_kept_and_reported(tiny, tmp_path, monkeypatch):
+    """A controller that finds no schedule ends its episode; the other jobs and the report still come out."""
+    real = Method.controller
+
+    def failing_on_third_step(self, network):
+        inner, calls = real(self, network), []
+
+        def control(state):
+            calls.append(state.s0)
+            if self.key == "III" and len(calls) == 3:
+                raise RuntimeError(f"no schedule at s0={state.s0}: infeasible")
+            return inner(state)
+
+        return control
+
+    monkeypatch.setattr(Method, "controller", failing_on_third_step)
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), Method("III", "(III) MILP", "milp", 60.0, 1e-2)]
+    results = evaluate("tiny", methods, [1, 2], steps=4, horizon=8, out=tmp_path, progress=False)
+    assert [len(r["steps"]) for r in results["III"]] == [2, 2] and all(r["aborted"] for r in results["III"])
+    assert results["III"][0]["cost"] == pytest.approx(sum(s["stage_cost"] for s in results["III"][0]["steps"]))
+    text = write_report(results, methods, tmp_path, {"case": "tiny"}).read_text()
+    assert "III, episode 1: no schedule at s0=" in text
+    stats = json.loads((tmp_path / "results.json").read_text())
+    assert stats["III"]["steps"] == 4 and np.isnan(stats["III"]["gap_episode"]["mean"])
