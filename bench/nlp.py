@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -51,7 +52,7 @@ def main() -> None:
                      "lp_nonlinear_cost": lp_nonlinear, "nlp_cost": nlp.objective,
                      "improvement_pct": 100 * (lp_nonlinear - nlp.objective) / lp_nonlinear})
         print(json.dumps(rows[-1]), flush=True)
-    out = {"case": args.case, "horizon": args.horizon, "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+    out = {"case": args.case, "horizon": args.horizon, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
            "states": rows}
     args.out.write_text(json.dumps(out, indent=1))
 

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 from service.control.controller import ControlConfig, Controller, Outcome
 from service.control.ensemble import Predictor
-from service.mpc.episode import ControlOutcome
+from service.mpc.episode import timed
 from service.mpc.state import MpcState
 from service.network.case import Network
 
@@ -15,12 +13,11 @@ def closed_loop_controller(network: Network, ensemble: Predictor, config: Contro
     """``state -> ControlOutcome`` over one :class:`Controller` (it keeps the previous plan between steps)."""
     controller = Controller(network, ensemble, config)
 
-    def control(state: MpcState) -> ControlOutcome:
-        t0, c0 = time.perf_counter(), time.process_time()
+    @timed
+    def control(state: MpcState):
         out = controller.decide(state)
         if out.outcome != Outcome.OK:
             raise RuntimeError(f"no schedule at s0={state.s0}: {out.outcome}: {out.reason}")
-        return ControlOutcome(out.decision(), out.source, out.result, time.perf_counter() - t0,
-                              time.process_time() - c0)
+        return out.decision(), out.source, out.result
 
     return control

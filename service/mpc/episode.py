@@ -75,17 +75,29 @@ class Episode:
         return float(sum(s.stage_cost for s in self.steps))
 
 
+def timed(control: Callable[[MpcState], tuple[Decision, str, MpcResult]]) -> Controller:
+    """A controller from ``state -> (decision, source, result)``: every controller's wall and CPU time is
+    measured here, the same way, around the whole call."""
+
+    def run(state: MpcState) -> ControlOutcome:
+        t0, c0 = time.perf_counter(), time.process_time()
+        decision, source, result = control(state)
+        return ControlOutcome(decision, source, result, time.perf_counter() - t0, time.process_time() - c0)
+
+    return run
+
+
 def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
                     threads: int = 1) -> Controller:
     """Solve the MILP; if it has no solution, fall back to minimum units in the planned order."""
 
-    def control(state: MpcState) -> ControlOutcome:
-        t0, c0 = time.perf_counter(), time.process_time()
+    @timed
+    def control(state: MpcState):
         res = solve_milp(network, state, time_limit, mip_rel_gap, threads)
-        source = "milp"
         if not res.status.feasible:
-            res, source = fallback(network, state), "fallback:keep_order"
-        return ControlOutcome(res.decision(), source, res, time.perf_counter() - t0, time.process_time() - c0)
+            res = fallback(network, state)
+            return res.decision(), "fallback:keep_order", res
+        return res.decision(), "milp", res
 
     return control
 

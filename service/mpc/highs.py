@@ -77,7 +77,7 @@ class HighsModel:
             raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
         if start is not None:
-            idx, val = self._integer_values(start)
+            idx, val = integer_values(self.problem, start)
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
@@ -85,7 +85,7 @@ class HighsModel:
 
     def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
         """Solve the LP with ``integers`` fixed; a second call re-solves warm from the previous basis."""
-        idx, val = self._integer_values(integers)
+        idx, val = integer_values(self.problem, integers)
         h = self.highs
         if self.mode == "milp":
             h.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
@@ -112,9 +112,6 @@ class HighsModel:
 
     # ---------------------------------------------------------------------------------------- helpers
 
-    def _integer_values(self, integers: Integers) -> tuple[np.ndarray, np.ndarray]:
-        return integer_values(self.problem, integers)
-
     def _run(self, milp: bool, integers: Integers | None = None) -> MpcResult:
         h = self.highs
         t0 = time.perf_counter()
@@ -131,10 +128,7 @@ class HighsModel:
         if not status.feasible:
             return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
         x = np.asarray(h.getSolution().col_value)
-        lines, ints = self._extract(x, integers)
+        lines, found = schedule(self.problem, x)
+        ints = integers if integers is not None else found
         return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
                          primal=x)
-
-    def _extract(self, x: np.ndarray, integers: Integers | None):
-        lines, ints = schedule(self.problem, x)
-        return lines, integers if integers is not None else ints

@@ -30,7 +30,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import casadi
 import numpy as np
 
-from service.mpc.episode import Controller, ControlOutcome
+from service.mpc.episode import Controller, timed
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
 from service.mpc.results import MpcResult, Status
@@ -104,9 +104,14 @@ def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
     return Quadratic(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), c, float(problem.offset))
 
 
+def _entry_columns(problem: Problem) -> np.ndarray:
+    """The column of every stored matrix entry (the CSC arrays hold only the rows)."""
+    return np.repeat(np.arange(len(problem.cost)), np.diff(problem.a_start))
+
+
 def violation(problem: Problem, x: np.ndarray) -> float:
     """Largest violation of the problem's column bounds and rows at ``x`` (s or passengers)."""
-    col = np.repeat(np.arange(len(problem.cost)), np.diff(problem.a_start))
+    col = _entry_columns(problem)
     ax = np.bincount(problem.a_index, weights=problem.a_value * x[col], minlength=len(problem.row_lower))
     return float(max(0.0, np.max(problem.col_lower - x), np.max(x - problem.col_upper),
                      np.max(problem.row_lower - ax), np.max(ax - problem.row_upper)))
@@ -123,7 +128,7 @@ class NlpModel:
         # zero rows of Ipopt's Jacobian (rank deficient). ``violation`` still checks them.
         fixed = problem.col_lower == problem.col_upper
         fixed[problem.integer] = True
-        col = np.repeat(np.arange(ncol), np.diff(problem.a_start))
+        col = _entry_columns(problem)
         self.rows = np.flatnonzero(np.bincount(problem.a_index, weights=~fixed[col], minlength=nrow) > 0)
         new = np.full(nrow, -1)
         new[self.rows] = np.arange(self.rows.size)
@@ -198,15 +203,12 @@ def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.
     time and CPU cover both.
     """
 
-    def control(state: MpcState) -> ControlOutcome:
-        t0, c0 = time.perf_counter(), time.process_time()
+    @timed
+    def control(state: MpcState):
         out = inner(state)
-        left = time_limit - (time.perf_counter() - t0)
-        res = solve_nlp(network, state, out.result.integers, out.result, left)
+        res = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time)
         if res.status.feasible:
-            decision, source = res.decision(), f"{out.source}+nlp"
-        else:
-            res, decision, source = out.result, out.decision, f"{out.source}+lp"
-        return ControlOutcome(decision, source, res, time.perf_counter() - t0, time.process_time() - c0)
+            return res.decision(), f"{out.source}+nlp", res
+        return out.decision, f"{out.source}+lp", out.result
 
     return control

@@ -145,8 +145,8 @@ def compositions(line: Line, units_hist: np.ndarray, N: int) -> tuple[np.ndarray
     return comp_col, np.where(comp_col < 0, known, 0).astype(int)
 
 
-def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref: float) -> tuple[LineLayout, np.ndarray]:
-    """Columns of line ``m`` with their bounds (history fixed); returns the layout and planned departures."""
+def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref: float) -> LineLayout:
+    """Columns of line ``m`` with their bounds (history fixed), and its planned departures."""
     ops, tt = network.operations, network.timetable
     ln, ls = network.lines[m], state.lines[m]
     N, K, T = state.horizon, state.horizon - HISTORY, tt.interval
@@ -182,10 +182,10 @@ def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref:
     order = b.columns((K, len(ln.return_lag)), 0.0, 1.0)
     comp_col, comp_const = compositions(ln, np.asarray(ls.units), N)
     ret = (k_all[HISTORY:, None] - np.asarray(ln.return_lag)[None, :] + ln.window_shift[P - 1])  # [K, C]
-    return LineLayout(cols, units, order, first, comp_col, comp_const, ret, dpre), dpre
+    return LineLayout(cols, units, order, first, comp_col, comp_const, ret, dpre)
 
 
-def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: list[LineLayout], dpre: np.ndarray,
+def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: list[LineLayout],
                lo_flat: np.ndarray, hi_flat: np.ndarray, t_ref: float) -> tuple[list, float]:
     """Constraint rows of line ``m``; returns its cost terms ``(columns, coefficients)`` and constant cost."""
     ops, w = network.operations, network.cost
@@ -195,6 +195,7 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     offset = 0.0
     P = ln.platforms
     lay = layouts[m]
+    dpre = lay.scheduled
     rho = np.asarray(ls.rates, float)  # [P, N+1]
     links = [t for t in network.transfers if t.line == m]
     units, order, comp_col, comp_const, ret = lay.units, lay.order, lay.comp_col, lay.comp_const, lay.return_index
@@ -310,15 +311,13 @@ def build_problem(network: Network, state: MpcState) -> Problem:
     """
     t_ref = network.timetable.first_departure + network.timetable.interval * state.s0
     b = _Builder()
-    layouts, dpres = [], []
+    layouts = []
     for m in range(len(network.lines)):
-        layout, dpre = _line_columns(b, network, m, state, t_ref)
-        layouts.append(layout)
-        dpres.append(dpre)
+        layouts.append(_line_columns(b, network, m, state, t_ref))
     lo_flat, hi_flat = np.concatenate(b.lower), np.concatenate(b.upper)
     cost_terms, offset = [], 0.0
     for m in range(len(network.lines)):
-        terms, const = _line_rows(b, network, m, state, layouts, dpres[m], lo_flat, hi_flat, t_ref)
+        terms, const = _line_rows(b, network, m, state, layouts, lo_flat, hi_flat, t_ref)
         cost_terms += terms
         offset += const
     col_lower, col_upper = np.concatenate(b.lower), np.concatenate(b.upper)
