@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= dev,ray,postgres,nlp
+EXTRAS ?= dev,ray,postgres,nlp,minlp
 
 .PHONY: install run serve simulate test bench clean
 

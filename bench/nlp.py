@@ -44,11 +44,12 @@ def main() -> None:
         state = Plant(net, scenario(net, spec)[0], spec.s0, spec.depot).state(args.horizon)
         ints = solve_milp(net, state).integers
         lp, lp_wall, lp_cpu = timed(solve_lp, net, state, ints)
-        nlp, nlp_wall, nlp_cpu = timed(solve_nlp, net, state, ints, start=lp)
+        retimed, nlp_wall, nlp_cpu = timed(solve_nlp, net, state, ints, start=lp)
+        nlp = retimed.result
         lp_nonlinear = nonlinear_objective(net, build_problem(net, state))(lp.primal)
         rows.append({"seed": seed, "s0": state.s0, "lp_wall_s": lp_wall, "lp_cpu_s": lp_cpu,
                      "nlp_wall_s": nlp_wall, "nlp_cpu_s": nlp_cpu, "nlp_build_s": nlp.build_time,
-                     "ipopt_s": nlp.solve_time, "ipopt_iterations": nlp.iterations, "nlp_status": nlp.status.value,
+                     "ipopt_s": nlp.solve_time, "ipopt_iterations": nlp.iterations, "nlp_status": nlp.status.value, "nlp_point": retimed.point.value,
                      "lp_nonlinear_cost": lp_nonlinear, "nlp_cost": nlp.objective,
                      "improvement_pct": 100 * (lp_nonlinear - nlp.objective) / lp_nonlinear})
         print(json.dumps(rows[-1]), flush=True)

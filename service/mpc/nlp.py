@@ -14,6 +14,12 @@ is a quadratic form with three bilinear terms per service (``n d``, ``nb d``, ``
 Ipopt finds a local optimum; the result is the better of that point and the start. The energy part is the LP's
 own cost on the unit columns plus its constant (the known compositions): the same numbers, in one place.
 
+Ipopt meets rows only to its own tolerance (1e-6), and an applied decision that is 1e-6 outside a row becomes
+history that can make a later window infeasible for HiGHS (1e-7; docs/mpc.md, the (VI) episode 500002). So
+Ipopt's point is used as it is only where it meets :data:`HIGHS_TOL`; otherwise, and also where Ipopt stops
+without a usable point but with an iterate, it is **projected** onto the LP's feasible set at the same integers
+(:func:`project`): two LPs with HiGHS, so the point meets HiGHS's tolerance by construction.
+
 This is the only module that imports casadi (the optional extra ``nlp``).
 """
 
@@ -22,6 +28,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, replace
+from enum import StrEnum
 
 # One thread, as HiGHS runs (threads=1), so CPU per control step compares across methods: casadi's bundled
 # OpenBLAS (under Ipopt's MUMPS) reads this when it is first loaded. A value set by the user wins.
@@ -37,7 +44,8 @@ from service.mpc.results import MpcResult, Status
 from service.mpc.state import HISTORY, Integers, MpcState, validate_state
 from service.network.case import Network
 
-FEAS_TOL = 1e-6  # s or passengers: Ipopt's constraint tolerance, and the most a returned point may violate a row
+FEAS_TOL = 1e-6  # s or passengers: Ipopt's constraint tolerance
+HIGHS_TOL = 1e-7  # s or passengers: HiGHS's primal feasibility tolerance, what every applied point must meet
 IPOPT = {
     "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
     # Ipopt relaxes bounds by 1e-8 relative by default: ~1e-4 s on a departure window, more than the checker's
@@ -84,6 +92,25 @@ class Quadratic:
         return casadi.bilin(Q, x, x) + casadi.dot(casadi.DM(self.c), x) + self.c0
 
 
+class Point(StrEnum):
+    """Where the NLP's returned point came from."""
+
+    IPOPT = "ipopt"  # Ipopt's point, as it is: it meets HIGHS_TOL and is no worse than the start
+    PROJECTED = "projected"  # Ipopt's iterate projected onto the LP's feasible set (see ``project``)
+    START = "start"  # the start (the LP's plan): Ipopt's point, even projected, was no better
+    NONE = "none"  # nothing usable: Ipopt raised, or the projection failed; the start is returned
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """The NLP's answer and how it was reached (the evaluation counts each kind of step)."""
+
+    result: MpcResult
+    point: Point
+    ipopt_status: str  # Ipopt's return status, or "exception"
+    ipopt_violation: float | None  # largest row or bound violation of Ipopt's last iterate (None without one)
+
+
 def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
     """The index of MODEL.md B.6 (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
     w, T = network.cost, network.timetable.interval
@@ -107,6 +134,59 @@ def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
 def _entry_columns(problem: Problem) -> np.ndarray:
     """The column of every stored matrix entry (the CSC arrays hold only the rows)."""
     return np.repeat(np.arange(len(problem.cost)), np.diff(problem.a_start))
+
+
+def time_columns(problem: Problem) -> np.ndarray:
+    """The departure columns of every line: the only columns the bilinear terms multiply flows by."""
+    return np.concatenate([lay.blocks["d"].ravel() for lay in problem.layout])
+
+
+def project(problem: Problem, integers: Integers, objective: Quadratic, target: np.ndarray,
+            time_limit: float = 60.0) -> np.ndarray | None:
+    """The point of the LP's feasible set (these integers) nearest ``target`` in its departures, with the best flows.
+
+    Two LPs with HiGHS, so the point meets HiGHS's tolerance and not only Ipopt's:
+
+    1. minimise ``sum |d - target_d|`` over the departure columns, subject to every row and bound of the LP
+       (``d - e+ + e- = target_d``, ``e+, e- >= 0``, cost 1 on ``e``);
+    2. fix those departures and minimise the nonlinear index over the rest: with the departures fixed the index is
+       linear in the flows (``c + Q d``), so this LP is exact, not an approximation.
+
+    Returns None where HiGHS gives no feasible point in either LP (it should not: the LP's start is feasible).
+    """
+    d = time_columns(problem)
+    free = problem.col_lower[d] < problem.col_upper[d]
+    d = d[free]
+    nrow, ncol = problem.shape
+    k = d.size
+    col = np.repeat(np.arange(ncol), np.diff(problem.a_start))
+    rows = np.concatenate([problem.a_index, nrow + np.arange(k), nrow + np.arange(k), nrow + np.arange(k)])
+    cols = np.concatenate([col, d, ncol + np.arange(k), ncol + k + np.arange(k)])
+    vals = np.concatenate([problem.a_value, np.ones(k), -np.ones(k), np.ones(k)])
+    order = np.argsort(cols, kind="stable")
+    start = np.zeros(ncol + 2 * k + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=ncol + 2 * k), out=start[1:])
+    goal = np.clip(target[d], problem.col_lower[d], problem.col_upper[d])
+    nearest = replace(
+        problem, cost=np.concatenate([np.zeros(ncol), np.ones(2 * k)]), offset=0.0,
+        col_lower=np.concatenate([problem.col_lower, np.zeros(2 * k)]),
+        col_upper=np.concatenate([problem.col_upper, np.full(2 * k, np.inf)]),
+        row_lower=np.concatenate([problem.row_lower, goal]), row_upper=np.concatenate([problem.row_upper, goal]),
+        a_start=start, a_index=rows[order].astype(np.int32), a_value=vals[order])
+    first = HighsModel(nearest).solve_fixed(integers, time_limit)
+    if not first.status.feasible:
+        return None
+    times = first.primal[:ncol][d]
+    # 2. The flows' exact cost at fixed departures: d(x) enters every bilinear term as its column factor.
+    cost = objective.c.copy()
+    np.add.at(cost, objective.q_row, objective.q_val * first.primal[:ncol][objective.q_col])
+    lo, hi = problem.col_lower.copy(), problem.col_upper.copy()
+    lo[d] = hi[d] = times
+    flows = replace(problem, cost=cost, offset=objective.c0, col_lower=lo, col_upper=hi)
+    second = HighsModel(flows).solve_fixed(integers, time_limit)
+    if not second.status.feasible:
+        return None
+    return second.primal
 
 
 def violation(problem: Problem, x: np.ndarray) -> float:
@@ -140,12 +220,15 @@ class NlpModel:
         self._nlp = {"x": x, "f": self.objective.casadi(x), "g": casadi.mtimes(A, x)}
         self._options = IPOPT | (options or {})
 
-    def solve(self, integers: Integers, x0: np.ndarray, time_limit: float = 240.0) -> MpcResult:
+    def solve(self, integers: Integers, x0: np.ndarray, time_limit: float = 240.0, project_point: bool = True) -> Retimed:
         """Start from ``x0`` (a feasible point with these integers, e.g. the LP's solution).
 
         The status is Ipopt's (``optimal`` for a local optimum, also when reached to the acceptable level;
-        ``time_limit`` when stopped early). The point returned is the better of Ipopt's last iterate, if it is
-        feasible, and ``x0``: a local solver may stop at a worse stationary point of a nonconvex objective.
+        ``time_limit`` when stopped early) where its point is used, else the start's (``optimal``). The point
+        returned is the best of: Ipopt's last iterate where it meets :data:`HIGHS_TOL`; else, with
+        ``project_point``, that iterate projected (:func:`project`), whatever Ipopt's status; and ``x0``. A local
+        solver may stop at a worse stationary point of a nonconvex objective, so ``x0`` stays a candidate.
+        ``project_point=False`` is the old rule (Ipopt's point accepted to its own 1e-6), kept to reproduce it.
         """
         p = self.problem
         lbx, ubx = p.col_lower.copy(), p.col_upper.copy()
@@ -158,22 +241,42 @@ class NlpModel:
         try:
             sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=p.row_lower[self.rows], ubg=p.row_upper[self.rows])
         except RuntimeError:  # casadi raises where Ipopt itself fails (e.g. an evaluation error)
-            return MpcResult(Status.ERROR, None, None, None, time.perf_counter() - t0, 0)
-        elapsed = time.perf_counter() - t0
+            return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, "exception", None, t0, 0)
         stats = solver.stats()
-        status = _STATUS.get(stats["return_status"], Status.ERROR)
+        ipopt = str(stats["return_status"])
+        status = _STATUS.get(ipopt, Status.ERROR)
         iterations = int(stats.get("iter_count", 0))
-        if not status.feasible:
-            return MpcResult(status, None, None, None, elapsed, iterations)
         x = np.clip(np.asarray(sol["x"]).ravel(), lbx, ubx)
-        if violation(p, x) > FEAS_TOL or self.objective(x) > self.objective(x0):
-            x = x0
-        lines, _ = schedule(p, x)
-        return MpcResult(status, self.objective(x), integers, lines, elapsed, iterations, primal=x)
+        worst = violation(p, x) if np.isfinite(x).all() else float("inf")
+        if not project_point:  # the rule before the projection: Ipopt's point at its own tolerance
+            if not status.feasible:
+                return Retimed(MpcResult(status, None, None, None, time.perf_counter() - t0, iterations),
+                               Point.NONE, ipopt, worst)
+            if worst <= FEAS_TOL and self.objective(x) <= self.objective(x0):
+                return self._answer(integers, x, Point.IPOPT, status, ipopt, worst, t0, iterations)
+            return self._answer(integers, x0, Point.START, status, ipopt, worst, t0, iterations)
+        if status.feasible and worst <= HIGHS_TOL:
+            point, how = x, Point.IPOPT
+        elif np.isfinite(x).all():
+            left = max(time_limit - (time.perf_counter() - t0), 1.0)
+            point, how = project(p, integers, self.objective, x, left), Point.PROJECTED
+            if point is None:
+                return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, ipopt, worst, t0, iterations)
+        else:
+            return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, ipopt, worst, t0, iterations)
+        if self.objective(point) > self.objective(x0):
+            return self._answer(integers, x0, Point.START, Status.OPTIMAL, ipopt, worst, t0, iterations)
+        return self._answer(integers, point, how, status if status.feasible else Status.TIME_LIMIT, ipopt,
+                            worst, t0, iterations)
+
+    def _answer(self, integers, x, how, status, ipopt, worst, t0, iterations) -> Retimed:
+        lines, _ = schedule(self.problem, x)
+        res = MpcResult(status, self.objective(x), integers, lines, time.perf_counter() - t0, iterations, primal=x)
+        return Retimed(res, how, ipopt, worst)
 
 
 def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcResult | None = None,
-              time_limit: float = 240.0) -> MpcResult:
+              time_limit: float = 240.0, project_point: bool = True) -> Retimed:
     """The NLP of ``state`` with ``integers`` fixed, started from ``start`` (an LP result with these integers).
 
     Without a usable ``start`` the LP is solved first (cold) for the start point; an infeasible LP is returned as
@@ -187,28 +290,35 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     if start is None or start.primal is None or start.primal.shape != (ncol,):
         start = HighsModel(problem).solve_fixed(integers, time_limit)
         if not start.status.feasible:
-            return start
+            return Retimed(start, Point.NONE, "not run", None)
     model = NlpModel(network, problem)
     build = time.perf_counter() - t0
-    res = model.solve(integers, start.primal, max(time_limit - build, 1e-3))
-    return replace(res, build_time=build)
+    out = model.solve(integers, start.primal, max(time_limit - build, 1e-3), project_point)
+    return replace(out, result=replace(out.result, build_time=build))
 
 
-def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.0) -> Controller:
+SUFFIX = {Point.IPOPT: "+nlp", Point.PROJECTED: "+nlp:projected", Point.START: "+lp:kept", Point.NONE: "+lp"}
+
+
+def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.0,
+                   project: bool = True) -> Controller:
     """The inner controller picks the integers (and its LP is the start); the NLP re-optimises the times.
 
     Learning + NLP (paper IV, VI): the served learned controller answers as always (first feasible network,
     else its fallback ladder), then the NLP with those integers gives the applied decision. Its source is the
-    inner one with ``+nlp`` (or ``+lp`` where the NLP did not return a schedule and the LP's plan is applied);
-    time and CPU cover both.
+    inner one with a suffix saying which point was applied (:data:`SUFFIX`): ``+nlp`` Ipopt's, ``+nlp:projected``
+    Ipopt's projected onto the LP's feasible set, ``+lp:kept`` the LP's plan because it was no worse, ``+lp`` the
+    LP's plan because the NLP gave nothing usable. Time and CPU cover both. ``project=False`` is the rule before
+    the projection (tests/mpc/data/make_vi_500002.py reproduces what it led to).
     """
 
     @timed
     def control(state: MpcState):
         out = inner(state)
-        res = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time)
+        nlp = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time, project)
+        res = nlp.result
         if res.status.feasible:
-            return res.decision(), f"{out.source}+nlp", res
+            return res.decision(), f"{out.source}{SUFFIX[nlp.point]}", res
         return out.decision, f"{out.source}+lp", out.result
 
     return control

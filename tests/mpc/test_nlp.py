@@ -39,7 +39,7 @@ def test_nlp_improves_the_lp_plan_on_the_nonlinear_index(tiny, seed):
     state = plant_for(tiny, seed).state(H)
     ints = solve_milp(tiny, state).integers
     lp = solve_lp(tiny, state, ints)
-    nlp = solve_nlp(tiny, state, ints, start=lp)
+    nlp = solve_nlp(tiny, state, ints, start=lp).result
     assert nlp.status == "optimal" and nlp.integers is ints
     assert check_window(tiny, state, nlp) == []
     assert recomputed_nonlinear(tiny, nlp) == pytest.approx(nlp.objective, rel=1e-9)
@@ -56,8 +56,8 @@ def test_nlp_improves_the_lp_plan_on_the_nonlinear_index(tiny, seed):
 def test_without_a_start_the_lp_is_solved_first(tiny):
     state = plant_for(tiny, 2).state(H)
     ints = keep_order(tiny, H, 2)
-    cold = solve_nlp(tiny, state, ints)
-    started = solve_nlp(tiny, state, ints, start=solve_lp(tiny, state, ints))
+    cold = solve_nlp(tiny, state, ints).result
+    started = solve_nlp(tiny, state, ints, start=solve_lp(tiny, state, ints)).result
     assert cold.status.feasible and check_window(tiny, state, cold) == []
     assert cold.objective == pytest.approx(started.objective, rel=1e-6)
 
@@ -66,5 +66,51 @@ def test_an_infeasible_state_stays_infeasible(tiny):
     state = plant_for(tiny, 0).state(H)
     ls = state.lines[0]  # arrivals asked for long before the history departures: no schedule exists
     state = dataclasses.replace(state, lines=(dataclasses.replace(ls, planned_arrival=ls.planned_arrival - 5000.0),))
-    res = solve_nlp(tiny, state, keep_order(tiny, H, 2))
+    res = solve_nlp(tiny, state, keep_order(tiny, H, 2)).result
     assert res.status == "infeasible" and res.lines is None
+
+
+def _schedule_of(problem, integers, x):
+    from service.mpc.problem import schedule
+    from service.mpc.results import MpcResult, Status
+
+    lines, _ = schedule(problem, x)
+    return MpcResult(Status.OPTIMAL, None, integers, lines, 0.0, 0, primal=x)
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_projection_of_a_point_just_outside_the_rows_meets_highs_tolerance(tiny, seed):
+    """Ipopt's point moved off the rows by up to 1e-5 s (ten times its own tolerance) is projected back: the
+    result meets HiGHS's 1e-7, passes the independent checker, and costs no more than the point it came from
+    plus what the move itself costs."""
+    from service.mpc.nlp import HIGHS_TOL, nonlinear_objective, project, time_columns, violation
+    from service.mpc.problem import build_problem
+
+    state = plant_for(tiny, seed).state(H)
+    ints = solve_milp(tiny, state).integers
+    problem = build_problem(tiny, state)
+    nlp = solve_nlp(tiny, state, ints).result
+    f = nonlinear_objective(tiny, problem)
+    x = nlp.primal.copy()
+    d = time_columns(problem)
+    x[d] += np.random.default_rng(seed).uniform(-1e-5, 1e-5, d.size)
+    assert violation(problem, x) > HIGHS_TOL  # the point really is outside
+    y = project(problem, ints, f, x)
+    assert y is not None
+    assert violation(problem, y) <= HIGHS_TOL
+    assert check_window(tiny, state, _schedule_of(problem, ints, y)) == []
+    assert np.abs(y[d] - x[d]).max() < 1e-3  # a projection, not another schedule
+    assert f(y) <= nlp.objective + 1e-2  # the flows are re-optimised at the projected departures
+
+
+def test_the_applied_point_always_meets_highs_tolerance(tiny):
+    from service.mpc.nlp import HIGHS_TOL, Point, violation
+    from service.mpc.problem import build_problem
+
+    for seed in range(4):
+        state = plant_for(tiny, seed).state(H)
+        ints = solve_milp(tiny, state).integers
+        out = solve_nlp(tiny, state, ints)
+        assert out.point in (Point.IPOPT, Point.PROJECTED, Point.START)
+        assert violation(build_problem(tiny, state), out.result.primal) <= HIGHS_TOL
+        assert check_window(tiny, state, out.result) == []

@@ -1,0 +1,158 @@
+"""The MINLP (paper II): the MILP's rows and integers with the nonlinear index as objective, by SCIP.
+
+Why: the paper's (II) and its benchmark (I) optimise the nonlinear (bilinear) index of MODEL.md B.6 over the
+integers too. Its three bilinear terms per service (``n d``, ``nb d``, ``dep d``) make the problem nonconvex;
+SCIP (bundled in PyPI's ``pyscipopt``) handles that by spatial branch and bound, so, unlike a local NLP solver,
+its dual bound is a valid lower bound and its incumbent is a feasible point of the whole problem.
+
+The rows, bounds and integer columns are :func:`service.mpc.problem.build_problem`'s, the objective is
+:func:`service.mpc.nlp.nonlinear_objective`'s quadratic form: one definition each. SCIP wants a linear objective,
+so the quadratic is one constraint ``f(x) <= z`` and ``z`` is minimised. The solve starts from given points (the
+MILP's solution, and the NLP's at the MILP's integers where known), so SCIP's answer is never worse than them.
+
+This is the only module that imports pyscipopt (the optional extra ``minlp``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pyscipopt
+
+from service.mpc.nlp import Quadratic, nonlinear_objective
+from service.mpc.problem import Problem, schedule
+from service.mpc.results import MpcResult, Status
+from service.network.case import Network
+
+TIME_LIMIT = 240.0  # s, the paper's (II)
+# SCIP's statuses as outcomes; a time limit keeps its incumbent (the start at least).
+_STATUS = {
+    "optimal": Status.OPTIMAL,
+    "gaplimit": Status.OPTIMAL,
+    "timelimit": Status.TIME_LIMIT,
+    "nodelimit": Status.TIME_LIMIT,
+    "memlimit": Status.TIME_LIMIT,
+    "userinterrupt": Status.TIME_LIMIT,
+    "infeasible": Status.INFEASIBLE,
+    "inforunbd": Status.INFEASIBLE,
+    "unbounded": Status.UNBOUNDED,
+}
+
+
+@dataclass(frozen=True)
+class MinlpReport:
+    """What SCIP says about the solve: its bounds (on the nonlinear index), tree size and whether a start took."""
+
+    primal_bound: float | None
+    dual_bound: float | None
+    nodes: int
+    starts_accepted: int
+    solutions_found: int  # all solutions SCIP knows, the accepted starts included
+    improved: bool  # SCIP's best point is below every start (by more than 1e-9 relative)
+
+
+def _rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR view of the CSC matrix: (row starts, column indices, values)."""
+    col = np.repeat(np.arange(len(problem.cost)), np.diff(problem.a_start))
+    order = np.argsort(problem.a_index, kind="stable")
+    start = np.zeros(len(problem.row_lower) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(problem.a_index, minlength=len(problem.row_lower)), out=start[1:])
+    return start, col[order], problem.a_value[order]
+
+
+def _bound(v: float) -> float | None:
+    return None if not np.isfinite(v) else float(v)
+
+
+class MinlpModel:
+    """One state's MINLP on one SCIP model (columns in the Problem's order, then ``z``)."""
+
+    def __init__(self, network: Network, problem: Problem, log: str | None = None, threads: int = 1):
+        self.problem = problem
+        self.objective: Quadratic = nonlinear_objective(network, problem)
+        m = pyscipopt.Model("resched-minlp")
+        if log is None:
+            m.hideOutput()
+        else:
+            m.setLogfile(log)
+            m.hideOutput()  # the log file only, not stdout
+        m.setIntParam("parallel/maxnthreads", int(threads))
+        ncol = len(problem.cost)
+        integer = np.zeros(ncol, bool)
+        integer[problem.integer] = True
+        lo, hi = problem.col_lower, problem.col_upper
+        x = [m.addVar(f"x{j}", vtype="I" if integer[j] else "C", lb=_bound(lo[j]), ub=_bound(hi[j]))
+             for j in range(ncol)]
+        start, cols, vals = _rows(problem)
+        for i in range(len(problem.row_lower)):
+            s, e = start[i], start[i + 1]
+            if s == e:
+                continue  # an empty row (every entry cancelled) holds by construction
+            expr = pyscipopt.quicksum(float(v) * x[j] for j, v in zip(cols[s:e].tolist(), vals[s:e].tolist()))
+            m.addCons(pyscipopt.scip.ExprCons(expr, lhs=_bound(problem.row_lower[i]), rhs=_bound(problem.row_upper[i])),
+                      name=f"r{i}")
+        q = self.objective
+        z = m.addVar("z", lb=None, ub=None)
+        lin = np.flatnonzero(q.c)
+        f = (pyscipopt.quicksum(float(v) * x[a] * x[b] for a, b, v in zip(q.q_row.tolist(), q.q_col.tolist(), q.q_val.tolist()))
+             + pyscipopt.quicksum(float(q.c[j]) * x[j] for j in lin.tolist()))
+        m.addCons(f - z <= -q.c0, name="objective")
+        m.setObjective(z, "minimize")
+        self.model, self.x, self.z = m, x, z
+
+    def solve(self, starts: list[np.ndarray], time_limit: float = TIME_LIMIT,
+              node_limit: int | None = None) -> tuple[MpcResult, MinlpReport]:
+        """Solve from ``starts`` (feasible column vectors, e.g. the MILP's solution); SCIP keeps the best.
+
+        ``node_limit`` stops the tree after that many nodes (tests use it: unlike a time limit it does not depend
+        on the machine's load).
+
+        The result's objective is the nonlinear index recomputed from the returned point (not SCIP's ``z``);
+        its integers are the point's, rounded.
+        """
+        m, p = self.model, self.problem
+        accepted, values = 0, []
+        for x0 in starts:
+            x0 = np.clip(np.asarray(x0, float), p.col_lower, p.col_upper)
+            x0[p.integer] = np.rint(x0[p.integer])
+            sol = m.createSol()
+            for var, v in zip(self.x, x0.tolist()):
+                m.setSolVal(sol, var, v)
+            m.setSolVal(sol, self.z, self.objective(x0))
+            # Not checked here: SCIP checks a start when it is added at the start of the solve, to its own 1e-6.
+            accepted += bool(m.addSol(sol, free=True))
+            values.append(self.objective(x0))
+        m.setRealParam("limits/time", float(max(time_limit, 1.0)))
+        if node_limit is not None:
+            m.setLongintParam("limits/nodes", int(node_limit))
+        t0 = time.perf_counter()
+        m.optimize()
+        elapsed = time.perf_counter() - t0
+        status = _STATUS.get(m.getStatus(), Status.ERROR)
+        nsols = m.getNSols()
+        report_args = dict(nodes=int(m.getNNodes()), starts_accepted=accepted, solutions_found=int(nsols))
+        if nsols == 0:
+            status = Status.TIME_LIMIT_NO_SOLUTION if status == Status.TIME_LIMIT else status
+            return (MpcResult(status, None, None, None, elapsed, 0),
+                    MinlpReport(None, _finite(m.getDualbound()), improved=False, **report_args))
+        best = m.getBestSol()
+        x = np.array([m.getSolVal(best, v) for v in self.x])
+        x[p.integer] = np.rint(x[p.integer])
+        obj = self.objective(x)
+        improved = bool(values) and obj < min(values) - 1e-9 * abs(min(values))
+        if status not in (Status.OPTIMAL, Status.TIME_LIMIT):
+            status = Status.TIME_LIMIT  # a solution but an odd stop (e.g. a restart limit): keep the point
+        lines, ints = schedule(p, x)
+        return (MpcResult(status, obj, ints, lines, elapsed, 0, mip_gap=_gap(m), nodes=int(m.getNNodes()), primal=x),
+                MinlpReport(_finite(m.getPrimalbound()), _finite(m.getDualbound()), improved=improved, **report_args))
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if np.isfinite(v) and abs(v) < 1e19 else None
+
+
+def _gap(m: pyscipopt.Model) -> float | None:
+    g = m.getGap()
+    return float(g) if np.isfinite(g) and g < 1e19 else None

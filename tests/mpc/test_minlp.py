@@ -1,0 +1,48 @@
+"""The MINLP (SCIP) on the tiny case: from the MILP's solution it reaches at least what the NLP reaches at the
+MILP's integers, which is at most the MILP's schedule on the nonlinear index; its point passes the checker."""
+
+import pytest
+
+from service.mpc.checker import check_window
+from service.mpc.highs import HighsModel
+from service.mpc.problem import build_problem
+from tests.conftest import plant_for
+
+pytest.importorskip("pyscipopt", reason="pyscipopt not installed (pip install '.[minlp]')")
+pytest.importorskip("casadi", reason="casadi not installed (pip install '.[nlp]')")
+
+from service.mpc.minlp import MinlpModel
+from service.mpc.nlp import HIGHS_TOL, solve_nlp, violation
+
+H = 8
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_minlp_le_nlp_at_milp_integers_le_milp_on_the_nonlinear_index(tiny, seed):
+    state = plant_for(tiny, seed).state(H)
+    problem = build_problem(tiny, state)
+    milp = HighsModel(problem).solve_milp(60.0, 1e-6)
+    nlp = solve_nlp(tiny, state, milp.integers).result
+    model = MinlpModel(tiny, problem)
+    milp_nonlinear = model.objective(milp.primal)
+    res, report = model.solve([milp.primal], time_limit=120.0, node_limit=400)
+    assert report.starts_accepted == 1
+    assert res.status.feasible and res.objective is not None
+    assert nlp.objective <= milp_nonlinear + 1e-9
+    assert res.objective <= nlp.objective + 1e-6 * nlp.objective  # SCIP, from the MILP's point only, gets there
+    assert res.objective < milp_nonlinear  # and it does move: the tiny case is not trivial
+    assert report.dual_bound is not None and report.dual_bound <= res.objective + 1e-6
+    # its point is a schedule of the same problem: the rows to SCIP's 1e-6 and the independent checker's rules
+    assert violation(problem, res.primal) <= 1e-6
+    assert check_window(tiny, state, res) == []
+
+
+def test_a_start_is_kept_when_scip_has_no_time(tiny):
+    state = plant_for(tiny, 2).state(H)
+    problem = build_problem(tiny, state)
+    milp = HighsModel(problem).solve_milp(60.0, 1e-6)
+    model = MinlpModel(tiny, problem)
+    res, report = model.solve([milp.primal], node_limit=1)
+    assert res.status.feasible
+    assert res.objective <= model.objective(milp.primal) + 1e-9
+    assert violation(problem, milp.primal) <= HIGHS_TOL
