@@ -7,7 +7,7 @@ import json
 import platform
 from pathlib import Path
 
-from service.evaluation.methods import default_methods
+from service.evaluation.methods import BENCHMARKS, default_methods
 from service.evaluation.report import write_report
 from service.evaluation.run import evaluate
 from service.evaluation.scaling import scaling
@@ -28,7 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--models", default=str(REPO_MODELS), help="ensemble on the reduced state (VI, VII)")
     p.add_argument("--full-models", default=None, help="ensemble trained on the full state (IV, V)")
     p.add_argument("--methods", default="I,II,III,IV,V,VI,VII,VII-topk,VII-forecast")
-    p.add_argument("--benchmark-limit", type=float, default=600.0, help="time limit of (I), s")
+    p.add_argument("--benchmark", choices=BENCHMARKS, default="best-known",
+                   help="definition of (I): the best known schedule on the nonlinear index, or the MILP (linear index)")
+    p.add_argument("--benchmark-limit", type=float, default=600.0, help="time limit of (I)'s MILP, s")
+    p.add_argument("--benchmark-minlp-limit", type=float, default=600.0,
+                   help="time limit of SCIP's MINLP inside (I) best-known, s")
+    p.add_argument("--minlp-limit", type=float, default=240.0, help="time limit of the MINLP (II) per step, s")
     p.add_argument("--top-k", type=int, default=4)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--backend", choices=BACKENDS, default="local")
@@ -57,10 +62,13 @@ def run(args: argparse.Namespace) -> int:
         print(path.read_text())
         return 0
     wanted = args.methods.split(",")
-    methods = [m for m in default_methods(args.models, args.full_models, args.benchmark_limit, 240.0, args.top_k)
+    methods = [m for m in default_methods(args.models, args.full_models, args.benchmark_limit, 240.0, args.top_k,
+                                          args.benchmark, args.benchmark_minlp_limit, args.minlp_limit)
                if m.key in wanted]
     if "I" not in [m.key for m in methods]:
         raise SystemExit("--methods must include I: it is the reference of every gap")
+    if methods[0].unavailable():
+        raise SystemExit(f"(I) cannot run: {methods[0].unavailable()} (or use --benchmark milp-linear)")
     for m in methods:
         if m.unavailable():
             print(f"not run: {m.label}: {m.unavailable()}")
@@ -69,7 +77,9 @@ def run(args: argparse.Namespace) -> int:
                        make_executor(args.backend, args.workers, args.address))
     scale = {"case": args.case, "episodes": args.episodes, "steps per episode": args.steps,
              "steps run": sum(len(r["steps"]) for r in results["I"]), "horizon": args.horizon,
-             "benchmark limit s": args.benchmark_limit, "machine": machine}
+             "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,
+             **({"benchmark MINLP limit s": args.benchmark_minlp_limit} if args.benchmark == "best-known" else {}),
+             **({"MINLP (II) limit s": args.minlp_limit} if "II" in wanted else {}), "machine": machine}
     path = write_report(results, methods, args.out, scale)
     print(path.read_text())
     (args.out / "scale.json").write_text(json.dumps(scale, indent=1))

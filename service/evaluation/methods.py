@@ -5,6 +5,10 @@ builds the real controller where it runs. A method that cannot run here says why
 
 Learning + NLP (IV, VI) is the served learned controller (its integers: the first feasible network, else its
 fallback ladder) followed by the fixed-integer NLP (Ipopt, ``service.mpc.nlp``), whose decision is applied.
+
+The benchmark (I) has two definitions (:data:`BENCHMARKS`): ``best-known``, the best of the MILP, the NLP at the
+MILP's integers and SCIP's MINLP on the nonlinear index (``service.mpc.best_known``), as the paper's (I) is the
+MINLP; and ``milp-linear``, the MILP on the linear index, the definition of earlier reports.
 """
 
 from __future__ import annotations
@@ -26,29 +30,29 @@ PAPER = {  # MODEL.md G.2: gap mean, max, std (%), CPU mean, max, std (s)
     "VII": (0.15, 3.61, 0.92, 0.16, 0.41, 0.03),
 }
 NO_CASADI = "casadi not installed (pip install '.[nlp]')"
-# Measured with casadi 3.8.2's Bonmin (B-BB over Ipopt), the one MINLP solver installable here (docs/evaluation.md).
-MINLP_HOPELESS = ("Bonmin (casadi) cannot: on one Beijing state (342 integers, 31k columns) with a 240 s limit it "
-                  "returned nothing within 400 s; on the tiny case its B-BB (a heuristic on this nonconvex index) "
-                  "stops 11 % above learning + NLP with the MILP's integers")
+NO_SCIP = "pyscipopt not installed (pip install '.[minlp]')"
+BENCHMARKS = ("best-known", "milp-linear")
 
 
 @dataclass(frozen=True)
 class Method:
     key: str  # I, III, V, VII, VII-topk, VII-forecast, II, IV, VI
     label: str
-    kind: str  # milp | learned | nlp (learning + NLP) | minlp
-    time_limit: float = 240.0
+    kind: str  # milp | learned | nlp (learning + NLP) | minlp | best-known
+    time_limit: float = 240.0  # s; (I) best-known: the MILP's limit
     mip_gap: float = 1e-3
     models: str | None = None  # ensemble directory for learned methods
     forecast: str = "realised"
     top_k: int = 0  # > 0: solve the top-k networks in parallel and keep the cheapest feasible
+    minlp_limit: float = 240.0  # s, SCIP's limit inside (I) best-known
+    node_limit: int | None = None  # SCIP's node limit (tests: independent of the machine's load)
 
     def unavailable(self) -> str | None:
         """Why this method cannot run on this machine, or None."""
-        if self.kind in ("nlp", "minlp") and importlib.util.find_spec("casadi") is None:
+        if self.kind in ("nlp", "minlp", "best-known") and importlib.util.find_spec("casadi") is None:
             return NO_CASADI
-        if self.kind == "minlp":
-            return MINLP_HOPELESS
+        if self.kind in ("minlp", "best-known") and importlib.util.find_spec("pyscipopt") is None:
+            return NO_SCIP
         if self.kind in ("learned", "nlp") and not (self.models and (Path(self.models) / "manifest.json").is_file()):
             return f"no ensemble manifest at {self.models!r}"
         return None
@@ -56,6 +60,15 @@ class Method:
     def controller(self, network: Network) -> Controller:
         if self.kind == "milp":
             return milp_controller(network, self.time_limit, self.mip_gap, threads=1)
+        if self.kind == "minlp":
+            from service.mpc.best_known import minlp_controller
+
+            return minlp_controller(network, self.time_limit, self.mip_gap, self.node_limit)
+        if self.kind == "best-known":
+            from service.mpc.best_known import best_known_controller
+
+            return best_known_controller(network, self.time_limit, self.mip_gap, self.minlp_limit,
+                                         node_limit=self.node_limit)
         if self.kind in ("learned", "nlp"):  # the served controller: ensemble -> LP -> fallback ladder, budget T
             from service.control.closed_loop import closed_loop_controller
             from service.control.controller import ControlConfig
@@ -71,13 +84,26 @@ class Method:
         raise RuntimeError(f"method {self.key}: {self.unavailable()}")
 
 
+def benchmark_method(benchmark: str = "best-known", benchmark_limit: float = 600.0,
+                     minlp_limit: float = 600.0) -> Method:
+    """(I) by its definition (:data:`BENCHMARKS`); ``benchmark_limit`` is the MILP's limit, ``minlp_limit`` SCIP's."""
+    if benchmark == "best-known":
+        return Method("I", f"(I) Benchmark: best known on the nonlinear index (MILP, MILP + NLP, MINLP {minlp_limit:g} s)",
+                      "best-known", benchmark_limit, 1e-4, minlp_limit=minlp_limit)
+    if benchmark == "milp-linear":
+        return Method("I", "(I) Benchmark: MILP, long limit, gap 1e-4", "milp", benchmark_limit, 1e-4)
+    raise ValueError(f"benchmark: bad value {benchmark!r} (expected one of {', '.join(BENCHMARKS)})")
+
+
 def default_methods(models: str, full_models: str | None, benchmark_limit: float = 600.0,
-                    step: float = 240.0, top_k: int = 4) -> list[Method]:
-    """(I) and (III) MILPs, (II) MINLP, (IV)/(VI) learning + NLP, (V)/(VII) learning + LP, and two settings
-    beyond the paper. The full-state variants (IV, V) share ``full_models``, the reduced ones ``models``."""
+                    step: float = 240.0, top_k: int = 4, benchmark: str = "best-known",
+                    benchmark_minlp_limit: float = 600.0, minlp_limit: float | None = None) -> list[Method]:
+    """(I) benchmark, (III) MILP, (II) MINLP, (IV)/(VI) learning + NLP, (V)/(VII) learning + LP, and two settings
+    beyond the paper. The full-state variants (IV, V) share ``full_models``, the reduced ones ``models``.
+    ``minlp_limit`` is (II)'s whole step limit (default: ``step``, the paper's T)."""
     return [
-        Method("I", "(I) Benchmark: MILP, long limit, gap 1e-4", "milp", benchmark_limit, 1e-4),
-        Method("II", "(II) MINLP", "minlp", step),
+        benchmark_method(benchmark, benchmark_limit, benchmark_minlp_limit),
+        Method("II", f"(II) MINLP (SCIP), T = {minlp_limit or step:g} s", "minlp", minlp_limit or step),
         Method("III", "(III) MILP, T = 240 s, gap 1e-3", "milp", step, 1e-3),
         Method("IV", "(IV) Learning + NLP, full state", "nlp", step, models=full_models),
         Method("V", "(V) Learning + LP, full state", "learned", step, models=full_models),

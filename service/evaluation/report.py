@@ -1,7 +1,8 @@
 """Table 2 in the paper's layout with the paper's figures beside ours, and the plots, from evaluation results.
 
 Gap = (cost − cost(I)) / cost(I) × 100 on the realised nonlinear index, per episode (whole-episode cost)
-and per step (stage costs at the same step of the same episode).
+and per step (stage costs at the same step of the same episode). Only episodes that (I) ran count in a gap, so a
+run may give (I) fewer episodes than the others (its steps are the expensive ones).
 """
 
 from __future__ import annotations
@@ -27,18 +28,20 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     for key, runs in results.items():
         ep_gap, step_gap, times, walls, sources = [], [], [], [], []
         for r in runs:
-            base = ref[r["seed"]]
+            base = ref.get(r["seed"])
+            times += [s["cpu"] for s in r["steps"]]
+            walls += [s["time"] for s in r["steps"]]
+            sources += [s["source"] for s in r["steps"]]
+            if base is None:
+                continue
             if not r.get("aborted") and not base.get("aborted"):  # whole-episode costs compare only when complete
                 ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
             for a, b in zip(r["steps"], base["steps"]):
                 step_gap.append(100.0 * (a["stage_cost"] - b["stage_cost"]) / b["stage_cost"])
-            times += [s["cpu"] for s in r["steps"]]
-            walls += [s["time"] for s in r["steps"]]
-            sources += [s["source"] for s in r["steps"]]
         n = max(len(sources), 1)
         kinds = sorted(set(sources))
         out[key] = {
-            "episodes": len(runs), "steps": len(sources),
+            "episodes": len(runs), "steps": len(sources), "steps_compared": len(step_gap),
             "aborted": {r["seed"]: r["aborted"] for r in runs if r.get("aborted")},
             "gap_episode": _summary(ep_gap), "gap_step": _summary(step_gap), "time": _summary(times),
             "wall": _summary(walls),
@@ -118,11 +121,14 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
     plots(stats, results, out)
     lines = [f"# Closed-loop evaluation ({scale.get('case')})", "",
              "Scale: " + ", ".join(f"{k} {v}" for k, v in scale.items()), "",
+             f"Benchmark (I): {next((m.label for m in methods if m.key == REFERENCE), '?')}.", "",
              "Gap: per step, against (I), on the realised nonlinear index. Time: CPU time of the control call per "
              "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: MODEL.md G.2 (4745 samples, Gurobi, Xeon).", "",
-             table(stats, methods), "", "Decision sources (share of steps):", ""]
+             table(stats, methods), "", "Decision sources (share of steps, steps; for (I) the winning candidate; "
+             "`+lp` an NLP step that fell back to the LP's plan):", ""]
     for k, s in stats.items():
-        lines.append(f"- {k}: " + ", ".join(f"{src} {100 * v:.1f} %" for src, v in s["sources"].items()))
+        lines.append(f"- {k} ({s['steps']} steps, {s['steps_compared']} compared with (I)): " + ", ".join(
+            f"{src} {100 * v:.1f} % ({round(v * s['steps'])})" for src, v in s["sources"].items()))
     aborted = [(k, seed, why) for k, st in stats.items() for seed, why in st["aborted"].items()]
     if aborted:
         lines += ["", "Episodes ended early because the controller found no schedule (their steps so far count in the "

@@ -35,11 +35,12 @@ def episode_job(job: tuple) -> dict:
     except RuntimeError as exc:  # the controller's "no schedule" (closed_loop_controller, fallback)
         aborted = str(exc)
     return {
-        "method": method.key, "seed": seed, "s0": spec.s0, "cost": float(sum(s.stage_cost for s in records)),
+        "method": method.key, "label": method.label, "seed": seed, "s0": spec.s0, "cost": float(sum(s.stage_cost for s in records)),
         "aborted": aborted,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
                    "source": s.outcome.source, "status": s.outcome.result.status.value,
-                   "objective": s.outcome.result.objective}
+                   "objective": s.outcome.result.objective, "mip_gap": s.outcome.result.mip_gap,
+                   "nodes": s.outcome.result.nodes}
                   for s in records],
     }
 
@@ -54,6 +55,12 @@ def evaluate(case: str, methods: list[Method], seeds: list[int], steps: int, hor
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     runnable = [m for m in methods if m.unavailable() is None]
+    for m in runnable:  # a resumed directory must hold the same definition of each method, (I) above all
+        for s in seeds:
+            path = _path(out, m.key, s)
+            if path.exists() and json.loads(path.read_text()).get("label", m.label) != m.label:
+                raise ValueError(f"{path}: a run of another definition of {m.key} "
+                                 f"({json.loads(path.read_text())['label']!r}, not {m.label!r}); use another --out")
     jobs = [(asdict(m), case, s, steps, horizon) for m in runnable for s in seeds if not _path(out, m.key, s).exists()]
     bar = tqdm(total=len(jobs), desc="evaluation", unit="episode", disable=not progress)
     for _, result in (executor or LocalExecutor(1)).run(episode_job, jobs):

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from service.evaluation.methods import MINLP_HOPELESS, NO_CASADI, Method
+from service.evaluation.methods import NO_CASADI, NO_SCIP, Method, benchmark_method
 from service.evaluation.report import write_report
 from service.evaluation.run import evaluate
 from service.mpc.checker import check_plant, planned
@@ -34,11 +34,13 @@ def test_realised_cost_recomputes_from_the_trajectory(tiny):
     assert recompute_cost(tiny, ep.plant) == pytest.approx(ep.cost, rel=1e-9)
 
 
-def test_miniature_evaluation_end_to_end(tiny, tmp_path):
+def test_miniature_evaluation_end_to_end(tiny, tmp_path, monkeypatch):
     methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), Method("III", "(III) MILP", "milp", 60.0, 1e-2),
-               Method("II", "(II) MINLP", "minlp")]
+               Method("II", "(II) MINLP", "minlp", node_limit=50)]
+    # II runs where pyscipopt and casadi are installed, and is reported as not run where they are not
+    monkeypatch.setattr(Method, "unavailable", lambda self: "not here" if self.key == "II" else None)
     results = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
-    assert set(results) == {"I", "III"}  # II is reported as not run
+    assert set(results) == {"I", "III"}
     path = write_report(results, methods, tmp_path, {"case": "tiny", "episodes": 2})
     text = path.read_text()
     assert "(II) MINLP | not run:" in text and "| (I) benchmark | 0.00 | 0.00 | 0.00 |" in text
@@ -66,8 +68,9 @@ def test_learning_plus_nlp_in_a_miniature_evaluation(tiny, tiny_models, tmp_path
     results = evaluate("tiny", methods, [1], steps=3, horizon=10, out=tmp_path, progress=False)
     assert set(results) == {"I", "VI", "VII"}
     nlp_steps, lp_steps = results["VI"][0]["steps"], results["VII"][0]["steps"]
-    assert len(nlp_steps) == 3 and all(s["source"].endswith("+nlp") and s["cpu"] > 0 for s in nlp_steps)
-    assert nlp_steps[0]["source"] == lp_steps[0]["source"] + "+nlp"  # the same network answers the same state
+    nlp_kinds = ("+nlp", "+nlp:projected", "+lp:kept")  # Ipopt's point, projected, or the LP's (no worse)
+    assert len(nlp_steps) == 3 and all(s["source"].endswith(nlp_kinds) and s["cpu"] > 0 for s in nlp_steps)
+    assert nlp_steps[0]["source"].startswith(lp_steps[0]["source"] + "+")  # the same network answers the same state
     text = write_report(results, methods, tmp_path, {"case": "tiny", "episodes": 1}).read_text()
     assert "| (VI) learning + NLP |" in text and "(IV) learning + NLP, full state | not run:" in text
     # the applied NLP decisions pass the checker in the plant, and the realised cost recomputes
@@ -79,11 +82,38 @@ def test_learning_plus_nlp_in_a_miniature_evaluation(tiny, tiny_models, tmp_path
 
 def test_nonlinear_methods_say_why_they_do_not_run(monkeypatch):
     minlp = Method("II", "(II) MINLP", "minlp")
-    assert minlp.unavailable() in (MINLP_HOPELESS, NO_CASADI)
+    best = benchmark_method("best-known")
     real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyscipopt" else real(name, *a))
+    if real("casadi") is not None:
+        assert minlp.unavailable() == NO_SCIP and best.unavailable() == NO_SCIP
+    assert benchmark_method("milp-linear").unavailable() is None
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "casadi" else real(name, *a))
     assert Method("VI", "(VI)", "nlp", models="models").unavailable() == "casadi not installed (pip install '.[nlp]')"
-    assert minlp.unavailable() == NO_CASADI
+    assert minlp.unavailable() == NO_CASADI and best.unavailable() == NO_CASADI
+    with pytest.raises(ValueError, match="benchmark: bad value"):
+        benchmark_method("linear")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pyscipopt") is None or importlib.util.find_spec("casadi") is None,
+                    reason=NO_SCIP + " or " + NO_CASADI)
+def test_best_known_benchmark_in_a_miniature_evaluation(tiny, tmp_path):
+    """(I) best-known and (II) run in closed loop; (I)'s winner per step is recorded; a directory of one (I)
+    definition refuses to resume with the other; (I) may run fewer episodes than the others."""
+    best = Method("I", "(I) best known", "best-known", 60.0, 1e-4, minlp_limit=60.0, node_limit=100)
+    methods = [best, Method("II", "(II) MINLP", "minlp", 60.0, node_limit=100),
+               Method("III", "(III) MILP", "milp", 60.0, 1e-2)]
+    results = (evaluate("tiny", methods[:1], [1], steps=2, horizon=8, out=tmp_path, progress=False)
+               | evaluate("tiny", methods[1:], [1, 2], steps=2, horizon=8, out=tmp_path, progress=False))
+    assert all(s["source"] in ("best:milp", "best:milp+nlp", "best:minlp") for s in results["I"][0]["steps"])
+    assert all(s["source"] in ("minlp", "minlp:projected", "milp") for r in results["II"] for s in r["steps"])
+    text = write_report(results, methods, tmp_path, {"case": "tiny"}).read_text()
+    assert "Benchmark (I): (I) best known." in text and "best:" in text
+    stats = json.loads((tmp_path / "results.json").read_text())
+    assert stats["III"]["steps"] == 4 and stats["III"]["steps_compared"] == 2  # only episode 1 has an (I)
+    with pytest.raises(ValueError, match="another definition of I"):
+        evaluate("tiny", [benchmark_method("milp-linear", 60.0)], [1], steps=2, horizon=8, out=tmp_path,
+                 progress=False)
 
 
 def test_scaling_table_and_plot(tiny, tmp_path):

@@ -1,0 +1,134 @@
+"""The best known schedule of a state on the nonlinear index, and the MINLP (II), as closed-loop controllers.
+
+Why: the paper measures every method against (I), the MINLP on the nonlinear index (MODEL.md B.6) with a long
+limit, so a gap is a distance to the best schedule known. Here no solver proves that optimum on Beijing in the
+time a step may take, so (I) is the best of three candidates, each a schedule of the same window:
+
+- ``milp``: the MILP's schedule (optimal on the *linear* index), priced on the nonlinear one;
+- ``milp+nlp``: the MILP's integers with the times re-optimised by the NLP (Ipopt, projected where needed);
+- ``minlp``: SCIP's MINLP started from both of those points, so it can only be better or equal.
+
+The winner's name is the step's source (``best:<candidate>``), so a report says which one won each step.
+Every point applied meets HiGHS's 1e-7 (SCIP's and Ipopt's points are projected onto the LP's feasible set at
+their integers where they miss it; :func:`service.mpc.nlp.project`), so no decision leads the plant into a
+state that only a looser tolerance would accept.
+
+Imports casadi and pyscipopt (the extras ``nlp`` and ``minlp``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from service.mpc.episode import Controller, fallback, timed
+from service.mpc.highs import HighsModel
+from service.mpc.minlp import TIME_LIMIT, MinlpModel, MinlpReport
+from service.mpc.nlp import HIGHS_TOL, NlpModel, nonlinear_objective, project, violation
+from service.mpc.problem import Problem, build_problem, schedule
+from service.mpc.results import MpcResult
+from service.mpc.state import MpcState, validate_state
+from service.network.case import Network
+
+MINLP_BENCHMARK_LIMIT = 600.0  # s, SCIP's limit inside (I): the paper's benchmark limit
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One schedule of a window and its cost on the nonlinear index (MODEL.md B.6)."""
+
+    source: str
+    result: MpcResult
+    cost: float
+
+
+def best_of(candidates: list[Candidate]) -> Candidate:
+    """The cheapest candidate; a tie goes to the earlier one (the simpler method: MILP before NLP before MINLP)."""
+    if not candidates:
+        raise ValueError("best_of needs at least one candidate")
+    return min(enumerate(candidates), key=lambda ic: (ic[1].cost, ic[0]))[1]
+
+
+def minlp_point(network: Network, problem: Problem, starts: list[np.ndarray], time_limit: float,
+                node_limit: int | None = None, log: str | None = None) -> tuple[MpcResult | None, MinlpReport, bool]:
+    """SCIP's best point from ``starts``, projected onto the LP's feasible set at its integers where it misses
+    HiGHS's tolerance; returns (result with the nonlinear cost as objective, or None; SCIP's report; projected)."""
+    t0 = time.perf_counter()
+    model = MinlpModel(network, problem, log=log)
+    left = max(time_limit - (time.perf_counter() - t0), 1.0)
+    res, report = model.solve(starts, left, node_limit)
+    if not res.status.feasible:
+        return None, report, False
+    x, projected = res.primal, False
+    if violation(problem, x) > HIGHS_TOL:
+        x, projected = project(problem, res.integers, model.objective, x), True
+        if x is None:
+            return None, report, True
+    lines, _ = schedule(problem, x)
+    return replace(res, objective=model.objective(x), lines=lines, primal=x), report, projected
+
+
+def _milp(network: Network, state: MpcState, time_limit: float, mip_gap: float) -> tuple[Problem, MpcResult]:
+    validate_state(network, state)
+    problem = build_problem(network, state)
+    return problem, HighsModel(problem).solve_milp(time_limit, mip_gap)
+
+
+def minlp_controller(network: Network, time_limit: float = TIME_LIMIT, mip_gap: float = 1e-3,
+                     node_limit: int | None = None) -> Controller:
+    """(II): the MILP first (its solution is SCIP's start), then SCIP with the rest of ``time_limit``.
+
+    Source ``minlp`` where SCIP's point is applied (``minlp:projected`` where it was projected), ``milp`` where
+    SCIP found nothing better than its start, ``fallback:keep_order`` where the MILP has no solution.
+    """
+
+    @timed
+    def control(state: MpcState):
+        t0 = time.perf_counter()
+        problem, milp = _milp(network, state, time_limit, mip_gap)
+        if not milp.status.feasible:
+            res = fallback(network, state)
+            return res.decision(), "fallback:keep_order", res
+        f = nonlinear_objective(network, problem)
+        start = Candidate("milp", replace(milp, objective=f(milp.primal)), f(milp.primal))
+        left = time_limit - (time.perf_counter() - t0)
+        res, _, projected = minlp_point(network, problem, [milp.primal], left, node_limit)
+        cands = [start] if res is None else [start, Candidate("minlp:projected" if projected else "minlp", res,
+                                                               res.objective)]
+        best = best_of(cands)
+        return best.result.decision(), best.source, best.result
+
+    return control
+
+
+def best_known_controller(network: Network, milp_limit: float = 600.0, mip_gap: float = 1e-4,
+                          minlp_limit: float = MINLP_BENCHMARK_LIMIT, nlp_limit: float = 240.0,
+                          node_limit: int | None = None) -> Controller:
+    """(I): the best of the MILP, the MILP's integers re-timed by the NLP, and SCIP's MINLP from both.
+
+    Each solver has its own limit (a benchmark has no step budget). The applied result's objective is its cost
+    on the nonlinear index; the source is ``best:<candidate>``.
+    """
+
+    @timed
+    def control(state: MpcState):
+        problem, milp = _milp(network, state, milp_limit, mip_gap)
+        if not milp.status.feasible:
+            res = fallback(network, state)
+            return res.decision(), "fallback:keep_order", res
+        f = nonlinear_objective(network, problem)
+        cands = [Candidate("milp", replace(milp, objective=f(milp.primal)), f(milp.primal))]
+        starts = [milp.primal]
+        nlp = NlpModel(network, problem).solve(milp.integers, milp.primal, nlp_limit)
+        if nlp.result.status.feasible:
+            cands.append(Candidate("milp+nlp", nlp.result, nlp.result.objective))
+            starts.append(nlp.result.primal)
+        res, _, _ = minlp_point(network, problem, starts, minlp_limit, node_limit)
+        if res is not None:
+            cands.append(Candidate("minlp", res, res.objective))
+        best = best_of(cands)
+        return best.result.decision(), f"best:{best.source}", best.result
+
+    return control

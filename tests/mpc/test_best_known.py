@@ -1,0 +1,60 @@
+"""(I), the best known schedule: the selection picks the cheapest candidate on the nonlinear index, and the
+controller's applied point is that minimum, meets HiGHS's tolerance and passes the checker."""
+
+import numpy as np
+import pytest
+
+from service.mpc.checker import check_window
+from service.mpc.results import MpcResult, Status
+from tests.conftest import plant_for
+
+pytest.importorskip("pyscipopt", reason="pyscipopt not installed (pip install '.[minlp]')")
+pytest.importorskip("casadi", reason="casadi not installed (pip install '.[nlp]')")
+
+from service.mpc.best_known import Candidate, best_known_controller, best_of, minlp_controller
+from service.mpc.highs import HighsModel
+from service.mpc.nlp import HIGHS_TOL, nonlinear_objective, solve_nlp, violation
+from service.mpc.problem import build_problem
+
+H = 8
+
+
+def _cand(source, cost):
+    return Candidate(source, MpcResult(Status.OPTIMAL, cost, None, None, 0.0, 0), cost)
+
+
+def test_best_of_picks_the_minimum_and_breaks_ties_by_order():
+    assert best_of([_cand("milp", 3.0), _cand("milp+nlp", 2.0), _cand("minlp", 2.5)]).source == "milp+nlp"
+    assert best_of([_cand("milp", 2.0), _cand("milp+nlp", 2.0), _cand("minlp", 2.0)]).source == "milp"
+    assert best_of([_cand("milp", 2.0), _cand("milp+nlp", 2.0), _cand("minlp", 1.0)]).source == "minlp"
+    with pytest.raises(ValueError):
+        best_of([])
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_best_known_applies_the_cheapest_of_milp_nlp_and_minlp(tiny, seed):
+    state = plant_for(tiny, seed).state(H)
+    problem = build_problem(tiny, state)
+    f = nonlinear_objective(tiny, problem)
+    milp = HighsModel(problem).solve_milp(60.0, 1e-4)
+    nlp = solve_nlp(tiny, state, milp.integers).result
+    out = best_known_controller(tiny, 60.0, 1e-4, 60.0, node_limit=400)(state)
+    assert out.source in ("best:milp", "best:milp+nlp", "best:minlp")
+    chosen = out.result.objective
+    assert chosen == pytest.approx(f(out.result.primal), rel=1e-12)  # priced on the nonlinear index
+    assert chosen <= min(f(milp.primal), nlp.objective) + 1e-9  # no worse than either of the other candidates
+    assert out.source == "best:minlp"  # the tiny case leaves SCIP room below the NLP (tests/mpc/test_minlp.py)
+    assert violation(problem, out.result.primal) <= HIGHS_TOL
+    assert check_window(tiny, state, out.result) == []
+
+
+def test_minlp_controller_is_no_worse_than_its_milp_start(tiny):
+    state = plant_for(tiny, 1).state(H)
+    problem = build_problem(tiny, state)
+    f = nonlinear_objective(tiny, problem)
+    milp = HighsModel(problem).solve_milp(60.0, 1e-3)
+    out = minlp_controller(tiny, 60.0, 1e-3, node_limit=400)(state)
+    assert out.source in ("minlp", "minlp:projected", "milp")
+    assert out.result.objective <= f(milp.primal) + 1e-9
+    assert violation(problem, out.result.primal) <= HIGHS_TOL
+    assert np.all(np.isfinite(out.decision.departure[0]))
