@@ -9,7 +9,7 @@ from pathlib import Path
 
 from service.evaluation.methods import BENCHMARKS, default_methods
 from service.evaluation.report import write_report
-from service.evaluation.run import evaluate
+from service.evaluation.run import collect, evaluate
 from service.evaluation.scaling import scaling
 from service.evaluation.scaling_report import write_scaling
 from service.learning.parallel import BACKENDS, make_executor
@@ -38,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--address", default=None, help="Ray cluster address")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: report the run files under --out, unfinished episodes' steps included")
     p.add_argument("--scaling", action="store_true", help="solve times and sizes over horizons and lines instead")
     p.add_argument("--states", type=int, default=3, help="states per configuration with --scaling")
     p.add_argument("--horizons", default="20,40,60,80")
@@ -73,8 +75,13 @@ def run(args: argparse.Namespace) -> int:
         if m.unavailable():
             print(f"not run: {m.label}: {m.unavailable()}")
     seeds = list(range(args.seed, args.seed + args.episodes))
-    results = evaluate(args.case, methods, seeds, args.steps, args.horizon, args.out,
-                       make_executor(args.backend, args.workers, args.address))
+    if args.report_only:
+        results = collect(args.out, methods, seeds, partial=True)
+        if "I" not in results:
+            raise SystemExit(f"--report-only: no run of (I) under {args.out}/runs")
+    else:
+        results = evaluate(args.case, methods, seeds, args.steps, args.horizon, args.out,
+                           make_executor(args.backend, args.workers, args.address))
     scale = {"case": args.case, "episodes": args.episodes, "steps per episode": args.steps,
              "steps run": sum(len(r["steps"]) for r in results["I"]), "horizon": args.horizon,
              "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,

@@ -69,7 +69,7 @@ def table(stats: dict[str, dict], methods: list[Method]) -> str:
         p = PAPER.get(m.key)
         paper = (f"{p[0]:.2f} / {p[1]:.2f} / {p[2]:.2f} | {p[3]:.2f} / {p[4]:.2f} / {p[5]:.2f}" if p else "– | –")
         if m.key not in stats:
-            rows.append(f"| {m.label} | not run: {m.unavailable()} | | | | | | | {paper} |")
+            rows.append(f"| {m.label} | not run: {m.unavailable() or 'no run files in this run'} | | | | | | | {paper} |")
             continue
         s = stats[m.key]
         g, t = s["gap_step"], s["time"]
@@ -97,7 +97,9 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
     fig, ax = plt.subplots(figsize=(8, 4))
     seed = results[REFERENCE][0]["seed"]
     for k in keys:
-        run = next(r for r in results[k] if r["seed"] == seed)
+        run = next((r for r in results[k] if r["seed"] == seed), None)
+        if run is None:
+            continue
         ax.plot([s["stage_cost"] for s in run["steps"]], marker=".", label=k)
     ax.set_xlabel("step")
     ax.set_ylabel("realised stage cost")

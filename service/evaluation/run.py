@@ -1,7 +1,9 @@
 """Every method on the same closed-loop episodes, one resumable job per (method, episode).
 
 Episodes are drawn by seed (``EpisodeSpec.draw``): the same start state, depot stocks and demand
-realisation for every method. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it.
+realisation for every method. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it. While a
+job runs, its steps so far are in ``DIR/runs/<key>-<seed>.partial.json`` (rewritten after every step), so a
+run stopped before an episode ends still has its steps: ``collect(..., partial=True)`` reports them.
 """
 
 from __future__ import annotations
@@ -24,19 +26,30 @@ def episode_job(job: tuple) -> dict:
     A controller that finds no schedule ends the episode there: the steps so far are kept and ``aborted``
     says why, so one failed episode does not cost the other jobs' results.
     """
-    method_dict, case, seed, steps, horizon = job
+    method_dict, case, seed, steps, horizon, *rest = job
+    partial = Path(rest[0]) if rest and rest[0] else None
     method = Method(**method_dict)
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
     records = []
     aborted = None
+
+    def on_step(rec):
+        records.append(rec)
+        if partial is not None:
+            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped")))
+
     try:
-        episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=records.append)
+        episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step)
     except RuntimeError as exc:  # the controller's "no schedule" (closed_loop_controller, fallback)
         aborted = str(exc)
+    return _result(method, spec, records, aborted)
+
+
+def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None) -> dict:
     return {
-        "method": method.key, "label": method.label, "seed": seed, "s0": spec.s0, "cost": float(sum(s.stage_cost for s in records)),
-        "aborted": aborted,
+        "method": method.key, "label": method.label, "seed": spec.seed, "s0": spec.s0,
+        "cost": float(sum(s.stage_cost for s in records)), "aborted": aborted,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
                    "source": s.outcome.source, "status": s.outcome.result.status.value,
                    "objective": s.outcome.result.objective, "mip_gap": s.outcome.result.mip_gap,
@@ -45,8 +58,22 @@ def episode_job(job: tuple) -> dict:
     }
 
 
-def _path(out: Path, key: str, seed: int) -> Path:
-    return out / "runs" / f"{key}-{seed}.json"
+def _path(out: Path, key: str, seed: int, partial: bool = False) -> Path:
+    return out / "runs" / f"{key}-{seed}{'.partial' if partial else ''}.json"
+
+
+def collect(out: Path, methods: list[Method], seeds: list[int], partial: bool = False) -> dict[str, list[dict]]:
+    """The results already under ``out`` (nothing is run): per method, the seeds with a finished run file, or
+    with ``partial`` also the steps of an unfinished one. Methods with no run at all are left out."""
+    found: dict[str, list[dict]] = {}
+    for m in methods:
+        for s in seeds:
+            path = _path(out, m.key, s)
+            if not path.exists() and partial:
+                path = _path(out, m.key, s, partial=True)
+            if path.exists():
+                found.setdefault(m.key, []).append(json.loads(path.read_text()))
+    return found
 
 
 def evaluate(case: str, methods: list[Method], seeds: list[int], steps: int, horizon: int, out: Path,
@@ -61,10 +88,12 @@ def evaluate(case: str, methods: list[Method], seeds: list[int], steps: int, hor
             if path.exists() and json.loads(path.read_text()).get("label", m.label) != m.label:
                 raise ValueError(f"{path}: a run of another definition of {m.key} "
                                  f"({json.loads(path.read_text())['label']!r}, not {m.label!r}); use another --out")
-    jobs = [(asdict(m), case, s, steps, horizon) for m in runnable for s in seeds if not _path(out, m.key, s).exists()]
+    jobs = [(asdict(m), case, s, steps, horizon, str(_path(out, m.key, s, partial=True)))
+            for m in runnable for s in seeds if not _path(out, m.key, s).exists()]
     bar = tqdm(total=len(jobs), desc="evaluation", unit="episode", disable=not progress)
     for _, result in (executor or LocalExecutor(1)).run(episode_job, jobs):
         _path(out, result["method"], result["seed"]).write_text(json.dumps(result))
+        _path(out, result["method"], result["seed"], partial=True).unlink(missing_ok=True)
         bar.update(1)
     bar.close()
     return {m.key: [json.loads(_path(out, m.key, s).read_text()) for s in seeds] for m in runnable}

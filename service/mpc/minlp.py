@@ -51,6 +51,9 @@ class MinlpReport:
     starts_accepted: int
     solutions_found: int  # all solutions SCIP knows, the accepted starts included
     improved: bool  # SCIP's best point is below every start (by more than 1e-9 relative)
+    presolve_s: float = 0.0  # s of SCIP's clock (CPU) in presolving
+    solve_s: float = 0.0  # s of SCIP's clock (CPU) in all
+    lp_iterations: int = 0
 
 
 def _rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -79,6 +82,9 @@ class MinlpModel:
             m.setLogfile(log)
             m.hideOutput()  # the log file only, not stdout
         m.setIntParam("parallel/maxnthreads", int(threads))
+        # The time limit counts CPU seconds, not wall: on a shared machine a wall limit gives SCIP less work
+        # the busier the machine is, and the paper's times are CPU times.
+        m.setIntParam("timing/clocktype", 1)
         ncol = len(problem.cost)
         integer = np.zeros(ncol, bool)
         integer[problem.integer] = True
@@ -106,6 +112,8 @@ class MinlpModel:
               node_limit: int | None = None) -> tuple[MpcResult, MinlpReport]:
         """Solve from ``starts`` (feasible column vectors, e.g. the MILP's solution); SCIP keeps the best.
 
+        ``time_limit`` is in CPU seconds (SCIP's clock is set to CPU time).
+
         ``node_limit`` stops the tree after that many nodes (tests use it: unlike a time limit it does not depend
         on the machine's load).
 
@@ -132,7 +140,9 @@ class MinlpModel:
         elapsed = time.perf_counter() - t0
         status = _STATUS.get(m.getStatus(), Status.ERROR)
         nsols = m.getNSols()
-        report_args = dict(nodes=int(m.getNNodes()), starts_accepted=accepted, solutions_found=int(nsols))
+        report_args = dict(nodes=int(m.getNNodes()), starts_accepted=accepted, solutions_found=int(nsols),
+                           presolve_s=float(m.getPresolvingTime()), solve_s=float(m.getSolvingTime()),
+                           lp_iterations=int(m.getNLPIterations()))
         if nsols == 0:
             status = Status.TIME_LIMIT_NO_SOLUTION if status == Status.TIME_LIMIT else status
             return (MpcResult(status, None, None, None, elapsed, 0),

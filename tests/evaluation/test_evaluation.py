@@ -8,7 +8,7 @@ import pytest
 
 from service.evaluation.methods import NO_CASADI, NO_SCIP, Method, benchmark_method
 from service.evaluation.report import write_report
-from service.evaluation.run import evaluate
+from service.evaluation.run import collect, episode_job, evaluate
 from service.mpc.checker import check_plant, planned
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
 
@@ -55,6 +55,9 @@ def test_miniature_evaluation_end_to_end(tiny, tmp_path, monkeypatch):
     # resume: a second call runs nothing new and returns the same results
     again = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
     assert again == results
+    # a finished job leaves no partial file; the report-only view reads the same results
+    assert not list((tmp_path / "runs").glob("*.partial.json"))
+    assert collect(tmp_path, methods, [1, 2], partial=True) == results
 
 
 @pytest.mark.skipif(importlib.util.find_spec("casadi") is None, reason=NO_CASADI)
@@ -125,6 +128,36 @@ def test_scaling_table_and_plot(tiny, tmp_path):
     assert rows[0]["cols"] < rows[1]["cols"] and rows[0]["integers"] == 3 * (6 - 2)
     path = write_scaling(rows, tmp_path, {"case": "tiny"})
     assert "| 10 | T1 |" in path.read_text() and (tmp_path / "scaling.png").exists()
+
+
+def test_an_unfinished_episode_keeps_its_steps_in_a_partial_file(tiny, tmp_path, monkeypatch):
+    """A job stopped mid-episode (here: killed after its second step) leaves its steps for --report-only."""
+    from dataclasses import asdict
+
+    import service.evaluation.run as run
+
+    real = run.episode
+
+    def stopped_after_two(network, controller, spec, steps, horizon, forecast, on_step):
+        calls = []
+
+        def step(rec):
+            on_step(rec)
+            calls.append(rec)
+            if len(calls) == 2:
+                raise KeyboardInterrupt  # the run is stopped from outside, not by the controller
+
+        return real(network, controller, spec, steps, horizon, forecast, on_step=step)
+
+    monkeypatch.setattr(run, "episode", stopped_after_two)
+    method = Method("III", "(III) MILP", "milp", 60.0, 1e-2)
+    (tmp_path / "runs").mkdir()
+    partial = tmp_path / "runs" / "III-1.partial.json"
+    with pytest.raises(KeyboardInterrupt):
+        episode_job((asdict(method), "tiny", 1, 4, 8, str(partial)))
+    found = collect(tmp_path, [method], [1], partial=True)["III"][0]
+    assert len(found["steps"]) == 2 and found["aborted"] == "unfinished when the run stopped"
+    assert collect(tmp_path, [method], [1]) == {}  # without partial, only finished runs
 
 
 def test_restrict_keeps_only_links_between_kept_lines(beijing):
