@@ -67,9 +67,10 @@ def run(args: argparse.Namespace) -> int:
     methods = [m for m in default_methods(args.models, args.full_models, args.benchmark_limit, 240.0, args.top_k,
                                           args.benchmark, args.benchmark_minlp_limit, args.minlp_limit)
                if m.key in wanted]
-    if "I" not in [m.key for m in methods]:
+    with_reference = "I" in [m.key for m in methods]
+    if not with_reference and args.report_only:
         raise SystemExit("--methods must include I: it is the reference of every gap")
-    if methods[0].unavailable():
+    if with_reference and methods[0].unavailable():
         raise SystemExit(f"(I) cannot run: {methods[0].unavailable()} (or use --benchmark milp-linear)")
     for m in methods:
         if m.unavailable():
@@ -82,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         results = evaluate(args.case, methods, seeds, args.steps, args.horizon, args.out,
                            make_executor(args.backend, args.workers, args.address))
+    if not with_reference:  # methods run on their own (e.g. beside a long (I) run in another process)
+        print(f"runs written under {args.out}/runs; no report without (I): rerun with I in --methods "
+              "(add --report-only to run nothing)")
+        return 0
     scale = {"case": args.case, "episodes": args.episodes, "steps per episode": args.steps,
              "steps run": sum(len(r["steps"]) for r in results["I"]), "horizon": args.horizon,
              "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,
