@@ -11,14 +11,10 @@ from pathlib import Path
 from pydantic import AliasChoices, Field, SecretStr, ValidationError, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from service.errors import ReschedError
+from service.errors import SettingsError
 
 REPO = Path(__file__).resolve().parents[1]
 ENV_PREFIX = "RESCHED_"
-
-
-class SettingsError(ReschedError, ValueError):
-    """A setting (environment variable) holds a bad value."""
 
 
 class Settings(BaseSettings):

@@ -1,12 +1,13 @@
 """Conversions at the API edge: request body <-> domain state, control result -> response body.
 
 Pure functions of the network and the values: the only place where the API's names and the core's arrays
-meet. :func:`to_state` checks everything the network determines (shapes, ranges, order of times) and raises
-one :class:`ProblemError` listing each bad field by line, field and index.
+meet. :func:`to_state` converts a request (refusing only what cannot be converted); :func:`invalid_state` maps
+the validator's violations to one 422 :class:`ProblemError` listing each bad field by line, field and index.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from datetime import date
 
 import numpy as np
@@ -16,105 +17,86 @@ from service.api.schemas import RescheduleRequest
 from service.api.version import API_VERSION
 from service.control.controller import ControlResult
 from service.errors import StateError
-from service.mpc.state import HISTORY, Decision, Integers, LineState, MpcState, validate_state
+from service.mpc.state import HISTORY, Decision, Integers, LineState, MpcState
+from service.mpc.validation import PAIR_FIELDS, Violation
 from service.network.case import Network, _parse_hhmm
 from service.network.demand import Demand
 
-PAIRS = ("departure", "arrival", "running", "units", "boarded", "arrived", "transferred", "planned_arrival")
+PAIRS = PAIR_FIELDS
 MAX_ERRORS = 50
 
 
-def invalid_state(errors: list[dict]) -> ProblemError:
-    first = errors[0]
-    detail = f"{first['field']}: {first['message']}" + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else "")
+def _entry(v: Violation, line_index: int | None) -> dict:
+    """The problem+json entry of one violation; ``line_index`` is the line's position in the request."""
+    field = v.path(line_index) if line_index is not None else v.field + "".join(f"[{i}]" for i in v.index)
+    return {"field": field, "line": v.line, "name": v.field, "index": list(v.index), "message": v.message}
+
+
+def _problem(entries: list[dict]) -> ProblemError:
+    first = entries[0]
+    detail = f"{first['field']}: {first['message']}" + (f" (and {len(entries) - 1} more)" if len(entries) > 1 else "")
     return ProblemError(422, "invalid-state", "The state does not fit the network", detail, "invalid",
-                        errors=errors[:MAX_ERRORS])
+                        errors=entries[:MAX_ERRORS])
 
 
-def _err(code: str | None, m: int | None, name: str, index: list[int], message: str) -> dict:
-    where = "" if m is None else f"lines[{m}] ({code})."
-    idx = "".join(f"[{i}]" for i in index)
-    return {"field": f"{where}{name}{idx}", "line": code, "name": name, "index": index, "message": message}
+def invalid_state(req: RescheduleRequest, exc: StateError) -> ProblemError:
+    """The 422 problem of a request whose state the core refused: one entry per violation, each named by the
+    request's line index. A refusal from outside the validator (no violations) is one entry naming the state."""
+    where: dict[str, int] = {}
+    for i, ls in enumerate(req.lines):
+        where.setdefault(ls.line, i)
+    found: Sequence[Violation] = exc.violations or [Violation("state", None, (), str(exc))]
+    return _problem([_entry(v, where.get(v.line) if v.line else None) for v in found])
 
 
 def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: Demand) -> MpcState:
-    """The domain state of a request (lines put in network order); :class:`ProblemError` 422 when it does not fit."""
+    """The domain state of a request, lines put in network order; :class:`ProblemError` 422 when it cannot be built.
+
+    Only what stops the conversion is checked here (the horizon this server runs, line codes, ragged rates);
+    every rule on the values is the validator's (:mod:`service.mpc.validation`), which the controller runs.
+    """
     errors: list[dict] = []
     N = horizon
     if req.horizon is not None and req.horizon != horizon:
-        errors.append(_err(None, None, "horizon", [], f"bad value {req.horizon} (this server runs N = {horizon})"))
-    J = network.timetable.services
-    if req.s0 > J:
-        errors.append(_err(None, None, "s0", [], f"bad value {req.s0} (the day has {J} services)"))
+        errors.append(_entry(Violation("horizon", None, (), f"bad value {req.horizon} (this server runs N = {horizon})"),
+                             None))
     codes = [ln.code for ln in network.lines]
     given: dict[str, int] = {}
     for i, ls in enumerate(req.lines):
         if ls.line not in codes:
-            errors.append(_err(ls.line, i, "line", [], f"unknown line {ls.line!r}; the network has {codes}"))
+            errors.append(_entry(Violation("line", ls.line, (), f"unknown line {ls.line!r}; the network has {codes}"), i))
         elif ls.line in given:
-            errors.append(_err(ls.line, i, "line", [], f"line {ls.line!r} given twice (also lines[{given[ls.line]}])"))
+            errors.append(_entry(Violation("line", ls.line, (), f"line {ls.line!r} given twice "
+                                                                  f"(also lines[{given[ls.line]}])"), i))
         else:
             given[ls.line] = i
-    for c in codes:
-        if c not in given and not any(e["name"] == "line" for e in errors):
-            errors.append(_err(c, None, "lines", [], f"line {c!r} missing; the network has {codes}"))
+    if not any(e["name"] == "line" for e in errors):
+        errors += [_entry(Violation("lines", c, (), f"line {c!r} missing; the network has {codes}"), None)
+                   for c in codes if c not in given]
+    for ln in network.lines:
+        ls = req.lines[given[ln.code]] if ln.code in given else None
+        if ls is not None and ls.rates is not None and len({len(r) for r in ls.rates}) > 1:
+            bad = next(p for p, r in enumerate(ls.rates) if len(r) != len(ls.rates[0]))
+            errors.append(_entry(Violation("rates", ln.code, (bad,), f"row {bad} has {len(ls.rates[bad])} values, "
+                                           f"row 0 has {len(ls.rates[0])} (expected [{ln.platforms}, {N + 1}])"),
+                                 given[ln.code]))
     if errors:
-        raise invalid_state(errors)
+        raise _problem(errors)
 
-    ops = network.operations
     lines = []
     for ln in network.lines:
-        i = given[ln.code]
-        ls = req.lines[i]
-        P = ln.platforms
-        e = lambda name, index, msg: errors.append(_err(ln.code, i, name, index, msg))  # noqa: E731
-        arr = {}
-        for f in PAIRS:
-            v = getattr(ls, f)
-            if len(v) != P:
-                e(f, [], f"{len(v)} rows, expected {P} (platforms x 2 history services)")
-            else:
-                arr[f] = np.asarray(v, dtype=int if f == "units" else float).reshape(P, HISTORY)
-        if len(ls.waiting) != P:
-            e("waiting", [], f"{len(ls.waiting)} values, expected {P} (one per platform)")
-        rates = None
+        ls = req.lines[given[ln.code]]
+        arr = {f: np.asarray(getattr(ls, f), dtype=int if f == "units" else float).reshape(-1, HISTORY) for f in PAIRS}
         if ls.rates is None:
-            first = network.window_start(ln.index, req.s0)
-            rates = expected.window(ln.index, first, N + 1)
-        elif len(ls.rates) != P or any(len(r) != N + 1 for r in ls.rates):
-            bad = next((p for p, r in enumerate(ls.rates) if len(r) != N + 1), None)
-            e("rates", [] if bad is None else [bad],
-              f"shape expected [{P}, {N + 1}] (platforms x services k = 0..N), got {len(ls.rates)} rows"
-              + ("" if bad is None else f", row {bad} has {len(ls.rates[bad])}"))
+            rates = expected.window(ln.index, network.window_start(ln.index, req.s0), N + 1)
         else:
-            rates = np.asarray(ls.rates, dtype=float)
-        if len(arr) == len(PAIRS):
-            u = arr["units"]
-            for p, h in np.argwhere((u[: P - 1] < ops.units_min) | (u[: P - 1] > ops.units_max))[:5]:
-                e("units", [int(p), int(h)], f"bad value {u[p, h]} (expected {ops.units_min}..{ops.units_max} units)")
-            d, a, pa = arr["departure"], arr["arrival"], arr["planned_arrival"]
-            for p in np.flatnonzero(d[:, 1] <= d[:, 0])[:5]:
-                e("departure", [int(p)], f"history departures {d[p].tolist()} are not increasing")
-            for p, h in np.argwhere(a > d + 1e-6)[:5]:
-                e("arrival", [int(p), int(h)], f"arrival {a[p, h]} is after the departure {d[p, h]}")
-            for p in np.flatnonzero(pa[:, 1] <= pa[:, 0])[:5]:
-                e("planned_arrival", [int(p)], f"planned arrivals {pa[p].tolist()} are not increasing")
-        if errors:
-            continue
+            rates = np.asarray(ls.rates, dtype=float).reshape(len(ls.rates), -1 if ls.rates else 0)
         lines.append(LineState(
             departure=arr["departure"], arrival=arr["arrival"], running=arr["running"], units=arr["units"],
             boarded=arr["boarded"], arrived=arr["arrived"], transferred=arr["transferred"],
             waiting=np.asarray(ls.waiting, dtype=float), planned_arrival=arr["planned_arrival"],
             depot=int(ls.depot), rates=rates))
-    if errors:
-        raise invalid_state(errors)
-    state = MpcState(int(req.s0), int(N), tuple(lines))
-    try:
-        validate_state(network, state)
-    except StateError as exc:  # a check the core has and this module lacks: still a 422 naming the field
-        raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
-                              "message": str(exc)}]) from exc
-    return state
+    return MpcState(int(req.s0), int(N), tuple(lines))
 
 
 def state_to_body(network: Network, state: MpcState, request_id: str | None = None, rates: bool = True,

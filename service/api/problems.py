@@ -27,14 +27,16 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.api.version import API_VERSION
+from service.errors import ReschedError
 from service.observability import metrics
 
 MEDIA_TYPE = "application/problem+json"
 RESCHEDULE_PATH = "/reschedule"
 
 
-class ProblemError(Exception):
-    """An error answered as a problem document. ``extra`` members are added to the body."""
+class ProblemError(ReschedError):
+    """An error answered as a problem document (the API's leaf of :mod:`service.errors`). ``extra`` members are
+    added to the body; the use case maps the core's errors (``StateError``, ``StorageError``) to it."""
 
     def __init__(self, status: int, slug: str, title: str, detail: str, outcome: str | None = None,
                  headers: dict[str, str] | None = None, **extra: Any):

@@ -17,7 +17,7 @@ from service.api.problems import ProblemError
 from service.api.runtime import Runtime
 from service.api.schemas import RescheduleRequest
 from service.control.controller import ControlResult, Outcome
-from service.errors import StateError
+from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
 from service.observability import metrics
 from service.storage.repository import NewDecision, body_hash
@@ -42,7 +42,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     if req.request_id is not None:
         try:
             found = rt.repo.find_request(req.request_id, digest)
-        except Exception as exc:
+        except StorageError as exc:
             raise _storage(exc) from exc
         if found is not None and found.conflict:
             raise _conflict(req.request_id)
@@ -53,9 +53,8 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     t_state = time.perf_counter() - t0
     try:
         cr = rt.controller.decide(state)
-    except StateError as exc:
-        raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
-                              "message": str(exc)}]) from exc
+    except StateError as exc:  # the validator's violations, named by the request's line index
+        raise invalid_state(req, exc) from exc
     timings = dict(cr.timings)
     timings["reduce"] = timings.get("reduce", 0.0) + t_state
     schedule_id = uuid.uuid4().hex
@@ -67,7 +66,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
         stored = rt.repo.save(req.request_id, received_at, digest, body, NewDecision(
             id=schedule_id, s0=state.s0, status=cr.outcome.value, source=cr.source, objective=cr.objective,
             model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
-    except Exception as exc:
+    except StorageError as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
     timings["total"] = time.perf_counter() - t0

@@ -24,8 +24,9 @@ from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.results import MpcResult, Status
-from service.mpc.solve import LpSession
+from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 SHIFT, MIN_UNITS, MILP = "fallback:shift", "fallback:min_units", "fallback:milp"
@@ -120,7 +121,9 @@ class Controller:
         clock, cfg = self.clock, self.config
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
-        session = LpSession(self.network, state, cfg.highs_threads)  # validates: StateError on misuse
+        check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        problem, _ = assemble(self.network, state)
+        session = LpSession.assembled(problem, cfg.highs_threads)
         if cfg.warm_across_requests:
             with self._lock:
                 basis = self._basis.get(state.horizon)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service.errors import ReschedError
+from service.errors import EnsembleError
 from service.learning.labels import decode
 from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import Normaliser, ReductionSpec, state_vector
@@ -26,10 +26,6 @@ from service.network.case import Network, load_case
 
 FORMAT = "resched-models/1"
 MANIFEST = "manifest.json"
-
-
-class EnsembleError(ReschedError):
-    """A models directory is missing, damaged, or made for another case or format."""
 
 
 class Ensemble:

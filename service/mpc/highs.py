@@ -14,6 +14,7 @@ import time
 import highspy
 import numpy as np
 
+from service.errors import SolverError
 from service.mpc.problem import Problem, integer_values, schedule
 from service.mpc.results import MpcResult, Status
 from service.mpc.state import Integers
@@ -65,7 +66,7 @@ class HighsModel:
             problem.cost, problem.col_lower, problem.col_upper, problem.row_lower, problem.row_upper,
             problem.a_start[:-1].astype(np.int32), problem.a_index.astype(np.int32), problem.a_value, integrality)
         if status == highspy.HighsStatus.kError:  # a warning (e.g. tiny coefficients HiGHS drops) is fine
-            raise RuntimeError(f"HiGHS refused the model: {status}")
+            raise SolverError(f"HiGHS refused the model: {status}")
         self.highs = h
         self.mode = "milp"
 
@@ -74,7 +75,7 @@ class HighsModel:
     def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None) -> MpcResult:
         """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start)."""
         if self.mode != "milp":
-            raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
+            raise SolverError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
         if start is not None:
             idx, val = integer_values(self.problem, start)
@@ -103,7 +104,7 @@ class HighsModel:
         A cold solve keeps the defaults.
         """
         if self.highs.setBasis(basis) == highspy.HighsStatus.kError:
-            raise ValueError("HiGHS refused the basis (a different layout?)")
+            raise SolverError("HiGHS refused the basis (a different layout?)")
         for name, value in WARM_OPTIONS.items():
             self.highs.setOptionValue(name, value)
 

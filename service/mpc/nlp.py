@@ -34,7 +34,8 @@ from service.mpc.episode import Controller, timed
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
 from service.mpc.results import MpcResult, Status
-from service.mpc.state import HISTORY, Integers, MpcState, validate_state
+from service.mpc.state import HISTORY, Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 FEAS_TOL = 1e-6  # s or passengers: Ipopt's constraint tolerance, and the most a returned point may violate a row
@@ -180,7 +181,7 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     it is, since the NLP has the same feasible set. ``build_time`` is the assembly (and that LP, if solved);
     ``solve_time`` is casadi's set-up of Ipopt and the solve.
     """
-    validate_state(network, state)
+    check_state(network, state)
     t0 = time.perf_counter()
     problem = build_problem(network, state)
     ncol = len(problem.cost)

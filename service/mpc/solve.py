@@ -1,4 +1,9 @@
-"""Entry points of the MPC core: the MILP, the fixed-integer LP, and a warm LP session per state."""
+"""Entry points of the MPC core: the MILP, the fixed-integer LP, and a warm LP session per state.
+
+Each entry point validates its state once (:func:`service.mpc.validation.check_state`) before it assembles
+the problem; a caller that has validated the state itself (the controller) assembles and opens the session
+with :meth:`LpSession.assembled`, so no rule runs twice.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +13,13 @@ from dataclasses import replace
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem
 from service.mpc.results import MpcResult
-from service.mpc.state import Integers, MpcState, validate_state
+from service.mpc.state import Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 
-def _build(network: Network, state: MpcState) -> tuple[Problem, float]:
-    validate_state(network, state)
+def assemble(network: Network, state: MpcState) -> tuple[Problem, float]:
+    """The problem of a validated state and the seconds its assembly took."""
     t0 = time.perf_counter()
     problem = build_problem(network, state)
     return problem, time.perf_counter() - t0
@@ -25,7 +31,8 @@ def solve_milp(network: Network, state: MpcState, time_limit: float = 240.0, mip
 
     ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start.
     """
-    problem, build = _build(network, state)
+    check_state(network, state)
+    problem, build = assemble(network, state)
     res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start)
     return replace(res, build_time=build)
 
@@ -39,8 +46,20 @@ class LpSession:
     """One state's LP on one ``Highs`` object: the first solve is cold, later ones warm from the last basis."""
 
     def __init__(self, network: Network, state: MpcState, threads: int = 1):
-        self.problem, self.build_time = _build(network, state)
-        self.model = HighsModel(self.problem, threads)
+        check_state(network, state)
+        problem, build = assemble(network, state)
+        self._open(problem, threads, build)
+
+    @classmethod
+    def assembled(cls, problem: Problem, threads: int = 1, build_time: float = 0.0) -> LpSession:
+        """A session on a problem already assembled from a validated state."""
+        session = cls.__new__(cls)
+        session._open(problem, threads, build_time)
+        return session
+
+    def _open(self, problem: Problem, threads: int, build_time: float) -> None:
+        self.problem, self.build_time = problem, build_time
+        self.model = HighsModel(problem, threads)
 
     def solve(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
         return replace(self.model.solve_fixed(integers, time_limit), build_time=self.build_time)

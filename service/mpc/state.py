@@ -11,9 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.errors import StateError
-from service.network.case import Network
-
 HISTORY = 2
 
 
@@ -63,46 +60,3 @@ class Decision:
     arrival: tuple[np.ndarray, ...]  # [P] s (platform 0 only is used: the others follow from upstream)
     running: tuple[np.ndarray, ...]  # [P] s
     units: tuple[int, ...]  # composition of the new service leaving platform 0
-
-
-_FIELDS_2 = ("departure", "arrival", "running", "units", "boarded", "arrived", "transferred", "planned_arrival")
-
-
-def validate_state(network: Network, state: MpcState) -> None:
-    """Check shapes, finiteness and signs against the network; raise :class:`StateError` naming the field."""
-    if not isinstance(state.horizon, int) or state.horizon < HISTORY + 2:
-        raise StateError(f"horizon: bad value {state.horizon!r} (expected an integer >= {HISTORY + 2})")
-    if len(state.lines) != len(network.lines):
-        raise StateError(f"lines: {len(state.lines)} given, the network has {len(network.lines)}")
-    N = state.horizon
-    lo_units, hi_units = network.operations.units_min, network.operations.units_max
-    for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
-        P = ln.platforms
-        where = f"lines[{m}] ({ln.code})"
-        shapes = {f: (P, 2) for f in _FIELDS_2} | {"waiting": (P,), "rates": (P, N + 1)}
-        for f, shape in shapes.items():
-            a = np.asarray(getattr(ls, f))
-            if a.shape != shape:
-                raise StateError(f"{where}.{f}: shape {a.shape}, expected {shape} (platforms x services)")
-            if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
-                bad = np.argwhere(~np.isfinite(a.astype(float)))[0].tolist()
-                raise StateError(f"{where}.{f}{bad}: not a finite number ({a[tuple(bad)].item()!r})")
-        for f in ("boarded", "arrived", "transferred", "waiting", "rates", "running"):
-            a = np.asarray(getattr(ls, f))
-            if (a < 0).any():
-                bad = np.argwhere(a < 0)[0].tolist()
-                raise StateError(f"{where}.{f}{bad}: negative value {a[tuple(bad)].item()!r}")
-        u = np.asarray(ls.units)
-        bad = (u[: P - 1] < lo_units) | (u[: P - 1] > hi_units) | (u != np.round(u))[: P - 1]
-        if bad.any():
-            i = np.argwhere(bad)[0].tolist()
-            raise StateError(f"{where}.units{i}: bad value {u[tuple(i)].item()!r} (expected an integer in [{lo_units}, {hi_units}])")
-        d = np.asarray(ls.departure)
-        if (np.diff(d, axis=1) <= 0).any():
-            p = int(np.argwhere(np.diff(d, axis=1) <= 0)[0][0])
-            raise StateError(f"{where}.departure[{p}]: history departures {d[p].tolist()} are not increasing")
-        if (np.asarray(ls.arrival) > d + 1e-6).any():
-            p = int(np.argwhere(np.asarray(ls.arrival) > d + 1e-6)[0][0])
-            raise StateError(f"{where}.arrival[{p}]: arrival {np.asarray(ls.arrival)[p].tolist()} after departure {d[p].tolist()}")
-        if not isinstance(ls.depot, (int, np.integer)) or ls.depot < 0:
-            raise StateError(f"{where}.depot: bad value {ls.depot!r} (expected an integer >= 0)")

@@ -9,11 +9,9 @@ from sqlalchemy import create_engine, event, text
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.orm import sessionmaker
 
-from service.errors import ReschedError
+from service.errors import StorageError
 
-
-class StorageError(ReschedError, RuntimeError):
-    """The database cannot be reached or migrated."""
+__all__ = ["StorageError", "make_engine", "ping", "sessions"]
 
 
 def _json_text(value) -> str:

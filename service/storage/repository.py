@@ -11,11 +11,32 @@ import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
+from collections.abc import Callable
+from functools import wraps
+from typing import ParamSpec, TypeVar
+
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import sessionmaker
 
+from service.errors import StorageError
 from service.storage.models import DecisionRecord, RequestRecord
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _storage(method: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Translate SQLAlchemy's errors into :class:`StorageError` at this boundary, naming the operation."""
+
+    @wraps(method)
+    def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        try:
+            return method(*args, **kwargs)
+        except SQLAlchemyError as exc:
+            raise StorageError(f"{method.__name__}: {type(exc).__name__}: {exc}") from exc
+
+    return run
 
 
 def body_hash(body: dict) -> str:
@@ -47,9 +68,12 @@ class NewDecision:
 
 
 class Repository:
+    """Reads and writes requests and decisions; every database failure is a :class:`StorageError`."""
+
     def __init__(self, sessions: sessionmaker):
         self.sessions = sessions
 
+    @_storage
     def find_request(self, request_id: str, digest: str) -> Stored | None:
         """The stored answer of ``request_id`` (``conflict`` if its body differs), or None if unknown."""
         with self.sessions() as s:
@@ -61,6 +85,7 @@ class Repository:
             d = row.decision
             return Stored(d.id if d else None, d.response if d else None)
 
+    @_storage
     def save(self, request_id: str | None, received_at: datetime, digest: str, body: dict,
              decision: NewDecision) -> Stored:
         """Store the request and its decision in one transaction.
@@ -87,6 +112,7 @@ class Repository:
                 return found
         return Stored(decision.id, decision.response)
 
+    @_storage
     def last_ok_response(self) -> dict | None:
         """The response of the latest stored decision with a schedule (status ok), or None."""
         with self.sessions() as s:
@@ -94,11 +120,13 @@ class Repository:
                             .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
             return None if row is None else row.response
 
+    @_storage
     def get_decision(self, decision_id: str) -> dict | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)
             return None if row is None else row.response
 
+    @_storage
     def set_shadow(self, decision_id: str, objective: float | None, gap: float | None) -> None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)
@@ -106,6 +134,7 @@ class Repository:
                 row.shadow_objective, row.shadow_gap = objective, gap
                 s.commit()
 
+    @_storage
     def shadow(self, decision_id: str) -> tuple[float | None, float | None] | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)

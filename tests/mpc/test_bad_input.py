@@ -8,7 +8,7 @@ import pytest
 from service.errors import StateError
 from service.mpc.checker import check_window
 from service.mpc.solve import solve_milp
-from service.mpc.state import validate_state
+from service.mpc.validation import Violation, check_state, validate_state
 from tests.conftest import plant_for
 
 
@@ -26,25 +26,26 @@ def with_line(state, **changes):
     "changes, message",
     [
         (lambda s: {"waiting": s.waiting[:-1]}, r"lines\[0\] \(T1\).waiting: shape \(7,\), expected \(8,\)"),
-        (lambda s: {"rates": np.where(np.arange(9) == 4, np.nan, s.rates)}, r"rates\[0, 4\]: not a finite number"),
+        (lambda s: {"rates": np.where(np.arange(9) == 4, np.nan, s.rates)}, r"rates\[0\]\[4\]: not a finite number"),
         (lambda s: {"waiting": s.waiting - 1e6}, r"waiting\[0\]: negative value"),
-        (lambda s: {"rates": -s.rates - 1}, r"rates\[0, 0\]: negative value"),
-        (lambda s: {"units": s.units * 0 + 9}, r"units\[0, 0\]: bad value 9"),
+        (lambda s: {"rates": -s.rates - 1}, r"rates\[0\]\[0\]: negative value"),
+        (lambda s: {"units": s.units * 0 + 9}, r"units\[0\]\[0\]: bad value 9"),
         (lambda s: {"departure": s.departure[:, ::-1]}, r"departure\[0\]: history departures .* are not increasing"),
         (lambda s: {"depot": -2}, r"depot: bad value -2"),
     ],
 )
 def test_bad_state_names_field(tiny, state, changes, message):
     bad = with_line(state, **changes(state.lines[0]))
-    with pytest.raises(StateError, match=message):
-        validate_state(tiny, bad)
+    with pytest.raises(StateError, match=message) as err:
+        check_state(tiny, bad)
+    assert err.value.violations and err.value.violations == tuple(validate_state(tiny, bad))
     with pytest.raises(StateError, match=message):
         solve_milp(tiny, bad)
 
 
 def test_wrong_number_of_lines(tiny, state):
     with pytest.raises(StateError, match="lines: 2 given, the network has 1"):
-        validate_state(tiny, dataclasses.replace(state, lines=state.lines * 2))
+        check_state(tiny, dataclasses.replace(state, lines=state.lines * 2))
 
 
 def test_infeasible_state_is_a_status_not_an_error(tiny, state):

@@ -6,6 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
+from service.errors import SolverError
 from service.mpc.checker import check_window
 from service.mpc.cost import linear_cost
 from service.mpc.heuristics import keep_order
@@ -114,5 +115,5 @@ def test_warm_start_from_the_previous_state_equals_cold(beijing):
 def test_a_basis_of_another_layout_is_refused(tiny, beijing, beijing_state):
     small = LpSession(tiny, plant_for(tiny, 0).state(8))
     small.solve(keep_order(tiny, 8, 2))
-    with pytest.raises(ValueError, match="basis"):
+    with pytest.raises(SolverError, match="basis"):
         LpSession(beijing, beijing_state).model.set_basis(small.model.basis())
