@@ -13,7 +13,7 @@ from service.api.middleware import BodyLimit
 from service.api.routes import router
 from service.api.runtime import Runtime
 from service.api.version import API_VERSION
-from service.control.ensemble import Predictor
+from service.control.predictor import Predictor
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.settings import Settings, load_settings

@@ -16,7 +16,8 @@ from enum import StrEnum
 
 from service.api.codec import integers_from_body
 from service.control.controller import ControlConfig, Controller
-from service.control.ensemble import EmptyEnsemble, Predictor, load_predictor
+from service.control.predictor import EmptyEnsemble, Predictor
+from service.control.registry import load_predictor
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.network.case import Network, load_case

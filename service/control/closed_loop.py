@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from service.control.controller import ControlConfig, Controller, Outcome
-from service.control.ensemble import Predictor
+from service.control.predictor import Predictor
 from service.mpc.episode import timed
 from service.mpc.state import MpcState
 from service.network.case import Network

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Callable
 
-from service.control.ensemble import Predictor
+from service.control.predictor import Predictor
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel

@@ -92,7 +92,7 @@ def run_train(args) -> int:
 
 
 def run_select(args) -> int:
-    from service.learning.ensemble import select
+    from service.learning.selection import select
 
     m = select(args.networks, args.out, args.episodes, args.size, args.seed, args.steps, args.test_episodes,
                args.time_limit, executor=_executor(args), reference=args.reference)
@@ -109,7 +109,7 @@ def run_select(args) -> int:
 
 
 def run_verify(args) -> int:
-    from service.learning.ensemble import verify
+    from service.learning.manifest import verify
 
     problems = verify(args.models)
     for p in problems:

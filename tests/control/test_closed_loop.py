@@ -1,7 +1,7 @@
 """The served controller drives the plant in closed loop; every applied service passes the checker."""
 
 from service.control.closed_loop import closed_loop_controller
-from service.control.ensemble import EmptyEnsemble
+from service.control.predictor import EmptyEnsemble
 from service.mpc.checker import check_plant
 from service.mpc.episode import EpisodeSpec, episode
 

@@ -5,7 +5,7 @@ import pytest
 
 from tests.control.control_support import HORIZON, FixedPredictor
 from service.control.controller import MILP, MIN_UNITS, SHIFT, ControlConfig, Controller, Outcome
-from service.control.ensemble import EmptyEnsemble
+from service.control.predictor import EmptyEnsemble
 from service.errors import StateError
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import solve_lp

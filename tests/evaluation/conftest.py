@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from service.learning.dataset import DataSettings, generate
-from service.learning.ensemble import select
+from service.learning.selection import select
 from service.learning.train import GRIDS, sweep
 
 TINY = DataSettings("tiny", steps=5, horizon=10, segments=2, segment_length=5)  # as tests/learning/conftest.py

@@ -7,7 +7,10 @@ import pytest
 import torch
 
 from service.control.closed_loop import closed_loop_controller
-from service.learning.ensemble import EnsembleError, load_ensemble, select, verify
+from service.errors import EnsembleError
+from service.learning.ensemble import load_ensemble
+from service.learning.manifest import verify
+from service.learning.selection import select
 from service.learning.labels import check
 from service.learning.train import GRIDS, sweep
 from service.mpc.episode import EpisodeSpec, episode
@@ -81,7 +84,7 @@ def test_horizon_mismatch_is_an_ensemble_error(models, tiny):
 def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny, tmp_path):
     import shutil
 
-    from service.learning.ensemble import _runs_ensemble
+    from service.learning.selection import runs_ensemble
     from service.learning.train import TrainConfig, train_run
 
     for name in ("prepared.npz", "prepared.json"):  # a private copy: the other tests see exactly two runs
@@ -89,7 +92,7 @@ def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny,
     cfg = TrainConfig(hidden=8, epochs=2, labels="joint", joint_threshold=1)
     summary = train_run((str(tmp_path), cfg))
     assert summary["model"]["joint"] and summary["model"]["classes"] == [len(summary["model"]["joint"])]
-    ens = _runs_ensemble(tiny, tmp_path, [cfg.name])
+    ens = runs_ensemble(tiny, tmp_path, [cfg.name])
     assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
 
 
@@ -107,28 +110,28 @@ def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
 
 def test_networks_on_the_full_state(tiny_data, tiny, tmp_path):
     """Method (V): the same sweep reads the full state; the in-memory ensemble predicts valid plans with it."""
-    from service.learning.ensemble import _runs_ensemble
+    from service.learning.selection import runs_ensemble
     from service.learning.reduction import dimension
 
     out = tmp_path / "full"
     runs = sweep(tiny_data, GRIDS / "tiny.yaml", out, progress=False, state="full")
     info = json.loads((out / "prepared.json").read_text())
     assert info["state"] == "full" and info["input_dim"] == dimension(tiny, info["horizon"], "full")
-    ens = _runs_ensemble(tiny, out, [r["name"] for r in runs])
+    ens = runs_ensemble(tiny, out, [r["name"] for r in runs])
     assert ens.state == "full"
     assert all(check(tiny, c) == [] for c in ens.predict(plant_for(tiny, 0).state(info["horizon"])))
 
 
 def test_selection_reuses_the_milp_reference_of_the_same_episodes(tiny_nets, tmp_path, monkeypatch):
-    from service.learning import ensemble
+    from service.learning import selection
 
     ref = tmp_path / "reference.json"
     first = select(tiny_nets, tmp_path / "a", episodes=2, size=2, steps=3, test_episodes=1, progress=False,
                    reference=ref)
     assert len(json.loads(ref.read_text())) == 3  # two selection episodes and one held-out
     kinds = []
-    real = ensemble.closed_loop_job
-    monkeypatch.setattr(ensemble, "closed_loop_job", lambda job: kinds.append(job[0]) or real(job))
+    real = selection.closed_loop_job
+    monkeypatch.setattr(selection, "closed_loop_job", lambda job: kinds.append(job[0]) or real(job))
     again = select(tiny_nets, tmp_path / "b", episodes=2, size=2, steps=3, test_episodes=1, progress=False,
                    reference=ref)
     assert "milp" not in kinds and kinds.count("runs") == 2 * 2 + 1
