@@ -29,7 +29,8 @@ from service.mpc.minlp import TIME_LIMIT, MinlpModel, MinlpReport
 from service.mpc.nlp import HIGHS_TOL, NlpModel, nonlinear_objective, project, violation
 from service.mpc.problem import Problem, build_problem, schedule
 from service.mpc.results import MpcResult
-from service.mpc.state import MpcState, validate_state
+from service.mpc.state import MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 MINLP_BENCHMARK_LIMIT = 600.0  # s, SCIP's limit inside (I): the paper's benchmark limit
@@ -71,7 +72,7 @@ def minlp_point(network: Network, problem: Problem, starts: list[np.ndarray], ti
 
 
 def _milp(network: Network, state: MpcState, time_limit: float, mip_gap: float) -> tuple[Problem, MpcResult]:
-    validate_state(network, state)
+    check_state(network, state)
     problem = build_problem(network, state)
     return problem, HighsModel(problem).solve_milp(time_limit, mip_gap)
 
