@@ -19,10 +19,11 @@ from pathlib import Path
 
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.highs import HighsModel
-from service.mpc.minlp import MinlpModel
+from service.mpc.minlp import solve_minlp
 from service.mpc.nlp import solve_nlp
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
+from service.mpc.quadratic import nonlinear_objective
 from service.network.case import load_case
 
 RESULTS = Path(__file__).parent / "results"
@@ -45,15 +46,15 @@ def main() -> None:
         problem = build_problem(net, state)
         milp = HighsModel(problem).solve_milp(600.0, 1e-4)
         nlp = solve_nlp(net, state, milp.integers, milp).result
-        t0, c0 = time.perf_counter(), time.process_time()
-        model = MinlpModel(net, problem, log=str(args.out.parent / f"minlp-{seed}.log"))
-        build_wall, build_cpu = time.perf_counter() - t0, time.process_time() - c0
-        res, report = model.solve([milp.primal], args.time_limit)
+        f = nonlinear_objective(net, problem)
+        t0 = time.perf_counter()
+        res, report = solve_minlp(net, problem, [milp.primal], args.time_limit,
+                                  log=str(args.out.parent / f"minlp-{seed}.log"))
         rows.append({"seed": seed, "s0": state.s0, "columns": problem.shape[1], "rows": problem.shape[0],
                      "integers": int(problem.integer.size), "milp_status": milp.status.value,
-                     "milp_nonlinear": model.objective(milp.primal), "nlp_at_milp_integers": nlp.objective,
+                     "milp_nonlinear": f(milp.primal), "nlp_at_milp_integers": nlp.objective,
                      "scip_status": res.status.value, "scip_best": res.objective, "scip_wall_s": res.solve_time,
-                     "build_wall_s": build_wall, "build_cpu_s": build_cpu, **asdict(report)})
+                     "child_wall_s": time.perf_counter() - t0, **asdict(report)})
         print(json.dumps(rows[-1]), flush=True)
         args.out.write_text(json.dumps({"case": args.case, "horizon": args.horizon, "time_limit_cpu_s": args.time_limit,
                                         "machine": f"{platform.machine()}, {os.cpu_count()} cores, shared",

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from service.mpc.episode import EpisodeSpec, scenario
-from service.mpc.nlp import nonlinear_objective, solve_nlp
+from service.mpc.nlp import solve_nlp
+from service.mpc.quadratic import nonlinear_objective
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
 from service.mpc.solve import solve_lp, solve_milp

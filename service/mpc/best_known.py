@@ -13,7 +13,8 @@ Every point applied meets HiGHS's 1e-7 (SCIP's and Ipopt's points are projected 
 their integers where they miss it; :func:`service.mpc.nlp.project`), so no decision leads the plant into a
 state that only a looser tolerance would accept.
 
-Imports casadi and pyscipopt (the extras ``nlp`` and ``minlp``).
+Needs casadi and pyscipopt (the extras ``nlp`` and ``minlp``); SCIP runs in a child process of its own
+(``service.mpc.minlp.solve_minlp``), never beside casadi.
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ import numpy as np
 
 from service.mpc.episode import Controller, fallback, timed
 from service.mpc.highs import HighsModel
-from service.mpc.minlp import TIME_LIMIT, MinlpModel, MinlpReport
-from service.mpc.nlp import HIGHS_TOL, NlpModel, nonlinear_objective, project, violation
+from service.mpc.minlp import TIME_LIMIT, MinlpReport, solve_minlp
+from service.mpc.nlp import HIGHS_TOL, NlpModel, project, violation
+from service.mpc.quadratic import nonlinear_objective
 from service.mpc.problem import Problem, build_problem, schedule
 from service.mpc.results import MpcResult
 from service.mpc.state import MpcState
@@ -56,19 +58,17 @@ def minlp_point(network: Network, problem: Problem, starts: list[np.ndarray], ti
                 node_limit: int | None = None, log: str | None = None) -> tuple[MpcResult | None, MinlpReport, bool]:
     """SCIP's best point from ``starts``, projected onto the LP's feasible set at its integers where it misses
     HiGHS's tolerance; returns (result with the nonlinear cost as objective, or None; SCIP's report; projected)."""
-    t0 = time.perf_counter()
-    model = MinlpModel(network, problem, log=log)
-    left = max(time_limit - (time.perf_counter() - t0), 1.0)
-    res, report = model.solve(starts, left, node_limit)
+    res, report = solve_minlp(network, problem, starts, max(time_limit, 1.0), node_limit, log)
     if not res.status.feasible:
         return None, report, False
+    f = nonlinear_objective(network, problem)
     x, projected = res.primal, False
     if violation(problem, x) > HIGHS_TOL:
-        x, projected = project(problem, res.integers, model.objective, x), True
+        x, projected = project(problem, res.integers, f, x), True
         if x is None:
             return None, report, True
     lines, _ = schedule(problem, x)
-    return replace(res, objective=model.objective(x), lines=lines, primal=x), report, projected
+    return replace(res, objective=f(x), lines=lines, primal=x), report, projected
 
 
 def _milp(network: Network, state: MpcState, time_limit: float, mip_gap: float) -> tuple[Problem, MpcResult]:

@@ -6,6 +6,7 @@ controller of the learning pipeline plugs in the same way.
 
 from __future__ import annotations
 
+import resource
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ class ControlOutcome:
     source: str  # e.g. "milp", "network:3", "fallback:keep_order"
     result: MpcResult  # the solve that produced the decision (its schedule covers the horizon)
     time: float  # s of wall time for the whole control call
-    cpu: float  # s of CPU time of this process during the call: the paper's measure, robust to other load
+    cpu: float  # s of CPU time of this process (and of its finished children) during the call: the paper's measure, robust to other load
 
 
 class Controller(Protocol):
@@ -75,14 +76,20 @@ class Episode:
         return float(sum(s.stage_cost for s in self.steps))
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the MINLP solves in a child process)."""
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + child.ru_utime + child.ru_stime
+
+
 def timed(control: Callable[[MpcState], tuple[Decision, str, MpcResult]]) -> Controller:
     """A controller from ``state -> (decision, source, result)``: every controller's wall and CPU time is
     measured here, the same way, around the whole call."""
 
     def run(state: MpcState) -> ControlOutcome:
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), _cpu()
         decision, source, result = control(state)
-        return ControlOutcome(decision, source, result, time.perf_counter() - t0, time.process_time() - c0)
+        return ControlOutcome(decision, source, result, time.perf_counter() - t0, _cpu() - c0)
 
     return run
 

@@ -6,22 +6,29 @@ SCIP (bundled in PyPI's ``pyscipopt``) handles that by spatial branch and bound,
 its dual bound is a valid lower bound and its incumbent is a feasible point of the whole problem.
 
 The rows, bounds and integer columns are :func:`service.mpc.problem.build_problem`'s, the objective is
-:func:`service.mpc.nlp.nonlinear_objective`'s quadratic form: one definition each. SCIP wants a linear objective,
+:func:`service.mpc.quadratic.nonlinear_objective`'s quadratic form: one definition each. SCIP wants a linear objective,
 so the quadratic is one constraint ``f(x) <= z`` and ``z`` is minimised. The solve starts from given points (the
 MILP's solution, and the NLP's at the MILP's integers where known), so SCIP's answer is never worse than them.
+
+**One solver per process.** SCIP's library carries its own Ipopt (for its NLP heuristics) and casadi loads
+another; with both in one process SCIP aborted on Beijing states (``free(): invalid pointer``, twice, once its
+root LP was solved), while the tiny case happened to pass. So :func:`solve_minlp` runs SCIP in a fresh spawned
+process that never imports casadi; this module imports neither casadi nor the NLP.
 
 This is the only module that imports pyscipopt (the optional extra ``minlp``).
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import pyscipopt
 
-from service.mpc.nlp import Quadratic, nonlinear_objective
+from service.mpc.quadratic import Quadratic, nonlinear_objective
 from service.mpc.problem import Problem, schedule
 from service.mpc.results import MpcResult, Status
 from service.network.case import Network
@@ -166,3 +173,19 @@ def _finite(v: float) -> float | None:
 def _gap(m: pyscipopt.Model) -> float | None:
     g = m.getGap()
     return float(g) if np.isfinite(g) and g < 1e19 else None
+
+
+def _solve_here(network: Network, problem: Problem, starts: list[np.ndarray], time_limit: float,
+                node_limit: int | None, log: str | None) -> tuple[MpcResult, MinlpReport]:
+    return MinlpModel(network, problem, log=log).solve(starts, time_limit, node_limit)
+
+
+def solve_minlp(network: Network, problem: Problem, starts: list[np.ndarray], time_limit: float = TIME_LIMIT,
+                node_limit: int | None = None, log: str | None = None) -> tuple[MpcResult, MinlpReport]:
+    """Build and solve the MINLP in a fresh process (see the module docstring: never beside casadi).
+
+    ``time_limit`` is SCIP's CPU limit; the model's assembly in the child comes on top. The child's CPU time
+    counts for the caller's process as a finished child's (``resource.RUSAGE_CHILDREN``).
+    """
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        return pool.submit(_solve_here, network, problem, starts, time_limit, node_limit, log).result()

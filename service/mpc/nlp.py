@@ -39,9 +39,10 @@ import numpy as np
 
 from service.mpc.episode import Controller, timed
 from service.mpc.highs import HighsModel
+from service.mpc.quadratic import Quadratic, nonlinear_objective
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
 from service.mpc.results import MpcResult, Status
-from service.mpc.state import HISTORY, Integers, MpcState
+from service.mpc.state import Integers, MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
 
@@ -74,25 +75,6 @@ _STATUS = {
 }
 
 
-@dataclass(frozen=True)
-class Quadratic:
-    """``f(x) = sum(q_val * x[q_row] * x[q_col]) + c.x + c0``, one entry of ``q_*`` per bilinear term."""
-
-    q_row: np.ndarray
-    q_col: np.ndarray
-    q_val: np.ndarray
-    c: np.ndarray
-    c0: float
-
-    def __call__(self, x: np.ndarray) -> float:
-        return float((self.q_val * x[self.q_row] * x[self.q_col]).sum() + self.c @ x + self.c0)
-
-    def casadi(self, x: casadi.MX) -> casadi.MX:
-        n = x.shape[0]
-        Q = casadi.DM.triplet(self.q_row.tolist(), self.q_col.tolist(), self.q_val.tolist(), n, n)
-        return casadi.bilin(Q, x, x) + casadi.dot(casadi.DM(self.c), x) + self.c0
-
-
 class Point(StrEnum):
     """Where the NLP's returned point came from."""
 
@@ -112,24 +94,11 @@ class Retimed:
     ipopt_violation: float | None  # largest row or bound violation of Ipopt's last iterate (None without one)
 
 
-def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
-    """The index of MODEL.md B.6 (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
-    w, T = network.cost, network.timetable.interval
-    rows, cols, vals = [], [], []
-    c = np.zeros(len(problem.cost))
-    for lay in problem.layout:
-        d, n, nb, dep = (lay.blocks[b][:, HISTORY:].ravel() for b in ("d", "n", "nb", "dep"))
-        dpre = lay.scheduled[:, HISTORY:].ravel()
-        nxt = dpre + T  # the next scheduled departure
-        one = np.full(d.size, w.w1)
-        rows += [n, nb, dep]  # w1 [n d - nb d + dep d] ...
-        cols += [d, d, d]
-        vals += [one, -one, one]
-        c[n] -= w.w1 * dpre  # ... - w1 n d_pre + w1 (nb - dep) d_pre_next (each column once: no add.at needed)
-        c[nb] += w.w1 * nxt
-        c[dep] -= w.w1 * nxt
-    c[problem.integer] += problem.cost[problem.integer]  # w2 E l: the LP's energy cost on the unit columns
-    return Quadratic(np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), c, float(problem.offset))
+def _casadi(q: Quadratic, x: casadi.MX) -> casadi.MX:
+    """``q`` as a casadi expression: one sparse ``Q`` for ``bilin``."""
+    n = x.shape[0]
+    Q = casadi.DM.triplet(q.q_row.tolist(), q.q_col.tolist(), q.q_val.tolist(), n, n)
+    return casadi.bilin(Q, x, x) + casadi.dot(casadi.DM(q.c), x) + q.c0
 
 
 def _entry_columns(problem: Problem) -> np.ndarray:
@@ -218,7 +187,7 @@ class NlpModel:
         A = casadi.DM(casadi.Sparsity(self.rows.size, ncol, start.tolist(), new[problem.a_index][keep].tolist()),
                       problem.a_value[keep].tolist())
         x = casadi.MX.sym("x", ncol)
-        self._nlp = {"x": x, "f": self.objective.casadi(x), "g": casadi.mtimes(A, x)}
+        self._nlp = {"x": x, "f": _casadi(self.objective, x), "g": casadi.mtimes(A, x)}
         self._options = IPOPT | (options or {})
 
     def solve(self, integers: Integers, x0: np.ndarray, time_limit: float = 240.0, project_point: bool = True) -> Retimed:
