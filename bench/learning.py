@@ -29,7 +29,7 @@ from service.learning.parallel import LocalExecutor
 from service.learning.reduction import Normaliser, dimension, state_vector
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def labels_per_minute(case: str, episodes: int, steps: int, workers: int, horizon: int, seg: tuple) -> dict:

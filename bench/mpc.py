@@ -21,7 +21,7 @@ from service.mpc.episode import EpisodeSpec, episode, milp_controller
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.problem import build_problem
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def spread(xs):

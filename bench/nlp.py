@@ -20,7 +20,7 @@ from service.mpc.nlp import nonlinear_objective, solve_nlp
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
 from service.mpc.solve import solve_lp, solve_milp
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def timed(f, *args, **kwargs):

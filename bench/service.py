@@ -26,7 +26,7 @@ from service.api.codec import decision_from_body, integers_from_body, state_to_b
 from service.mpc.episode import EpisodeSpec, max_steps, scenario
 from service.mpc.plant import Plant
 from service.mpc.solve import solve_lp, solve_milp
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def stats(xs) -> dict:

@@ -85,7 +85,7 @@ def dispatch(args: argparse.Namespace) -> int:
     from service.api.codec import decision_from_body, state_to_body
     from service.mpc.episode import EpisodeSpec, applied_cost, max_steps, scenario
     from service.mpc.plant import Plant
-    from service.network.case import load_case
+    from service.network.loader import load_case
 
     s = _settings()
     if args.dump:

@@ -19,7 +19,7 @@ from service.control.controller import ControlResult
 from service.errors import StateError
 from service.mpc.state import HISTORY, Decision, Integers, LineState, MpcState
 from service.mpc.validation import PAIR_FIELDS, Violation
-from service.network.case import Network, _parse_hhmm
+from service.network.case import Network
 from service.network.demand import Demand
 
 PAIRS = PAIR_FIELDS
@@ -143,7 +143,7 @@ def decision_from_body(network: Network, body: dict) -> Decision:
 
 def iso_times(network: Network, day: date, seconds: np.ndarray) -> list:
     """Local ISO 8601 times (to the second) of ``seconds`` from the case's time origin on ``day``."""
-    origin = _parse_hhmm(network.timetable.time_origin, "timetable.time_origin")
+    origin = network.timetable.origin_s
     base = np.datetime64(day.isoformat(), "s") + np.timedelta64(origin, "s")
     t = base + np.rint(np.asarray(seconds, float)).astype("timedelta64[s]")
     return np.datetime_as_string(t, unit="s").tolist()
@@ -162,7 +162,7 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
                  "objective": a.objective} for a in cr.attempts]
     body = {
         "api_version": API_VERSION, "schedule_id": schedule_id, "request_id": request_id,
-        "status": cr.outcome.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
+        "status": cr.status.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
         "state_time": state_time, "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
         "service_day": day.isoformat(), "objective": cr.objective, "model_version": cr.model_version,
         "provenance": {"source": cr.source, "rank": cr.rank, "networks_tried": cr.networks_tried,

@@ -16,7 +16,7 @@ from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
 from service.api.runtime import Runtime
 from service.api.schemas import RescheduleRequest
-from service.control.controller import ControlResult, Outcome
+from service.control.controller import ControlResult, ControlStatus
 from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
 from service.observability import metrics
@@ -64,7 +64,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     t_p = time.perf_counter()
     try:
         stored = rt.repo.save(req.request_id, received_at, digest, body, NewDecision(
-            id=schedule_id, s0=state.s0, status=cr.outcome.value, source=cr.source, objective=cr.objective,
+            id=schedule_id, s0=state.s0, status=cr.status.value, source=cr.source, objective=cr.objective,
             model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
     except StorageError as exc:
         raise _storage(exc) from exc
@@ -88,7 +88,7 @@ def _storage(exc: Exception) -> ProblemError:
 
 
 def _observe(cr: ControlResult, timings: dict) -> None:
-    ok = cr.outcome == Outcome.OK
+    ok = cr.status == ControlStatus.OK
     metrics.requests_total.labels("ok" if ok else "infeasible").inc()
     for stage, v in timings.items():
         metrics.stage_seconds.labels(stage).observe(v)

@@ -18,7 +18,7 @@ from service.api.runtime import ModelState, Runtime
 from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
-from service.control.controller import Outcome
+from service.control.controller import ControlStatus
 from service.mpc.state import HISTORY
 from service.observability import metrics
 
@@ -57,7 +57,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONRes
     finally:
         rt.inflight -= 1
     task = None
-    if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
+    if (rt.settings.shadow_milp and cr is not None and cr.status == ControlStatus.OK
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:

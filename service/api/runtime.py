@@ -20,7 +20,8 @@ from service.control.predictor import EmptyEnsemble, Predictor
 from service.control.registry import load_predictor
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
-from service.network.case import Network, load_case
+from service.network.case import Network
+from service.network.loader import load_case
 from service.network.demand import expected_rates
 from service.observability import metrics
 from service.settings import Settings
@@ -89,7 +90,7 @@ class Runtime:
             spec = EpisodeSpec.draw(self.network, 0)
             plant = Plant(self.network, self.expected, spec.s0, spec.depot)
             res = self.controller.decide(plant.state(s.horizon), record=False)
-            log.info("warmed on s0=%d: %s via %s in %.3f s", spec.s0, res.outcome, res.source, time.perf_counter() - t)
+            log.info("warmed on s0=%d: %s via %s in %.3f s", spec.s0, res.status, res.source, time.perf_counter() - t)
             self.state = ModelState.READY
         except Exception as exc:  # noqa: BLE001 - a failed load is a state readiness reports, not a crash
             self.error = f"{type(exc).__name__}: {exc}"

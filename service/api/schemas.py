@@ -80,7 +80,7 @@ class RescheduleRequest(BaseModel):
 
 
 class AttemptOut(BaseModel):
-    source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
     iterations: int = Field(description="simplex iterations")
@@ -126,11 +126,13 @@ class LineScheduleOut(BaseModel):
                                                "first) of the free services; axes [N-2, C]")
 
 
-class Decision(BaseModel):
+class DecisionOut(BaseModel):
+    """What to apply now (local service 2 on every platform); the core's value is ``mpc.state.Decision``."""
+
     lines: list[LineDecision]
 
 
-class Schedule(BaseModel):
+class ScheduleOut(BaseModel):
     lines: list[LineScheduleOut]
 
 
@@ -150,6 +152,6 @@ class RescheduleResponse(BaseModel):
     model_version: str
     provenance: Provenance
     timings: Timings
-    decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
-    schedule: Schedule | None = Field(description="the whole rescheduled window")
+    decision: DecisionOut | None = Field(description="local service 2 on every platform: what to apply now")
+    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")

@@ -11,24 +11,16 @@ from html import escape
 
 import numpy as np
 
-from service.network.case import Network, _parse_hhmm
+from service.mpc.train_graph import COLOURS, HISTORY_COLOUR, station_positions
+from service.network.case import Network
 
-COLOURS = {1: "#9ecae1", 2: "#4292c6", 3: "#08519c", 4: "#08306b"}
 W, PANEL, PAD_L, PAD_R, PAD_T, PAD_B = 1100, 260, 70, 20, 30, 30
-
-
-def positions(network: Network, line: int) -> np.ndarray:
-    """Position (km) of each platform's station, ``[P]``."""
-    ln = network.lines[line]
-    S = ln.stations
-    pos = np.concatenate([[0.0], np.cumsum(ln.section_length[: S - 1])]) / 1000.0
-    return np.concatenate([pos, pos[::-1]])
 
 
 def diagram(network: Network, response: dict) -> str:
     """The SVG of ``response`` (a stored POST /reschedule body with a schedule)."""
     lines = {d["line"]: d for d in (response.get("schedule") or {}).get("lines", [])}
-    origin = _parse_hhmm(network.timetable.time_origin, "timetable.time_origin")
+    origin = network.timetable.origin_s
     H = PAD_T + len(network.lines) * (PANEL + PAD_B)
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" '
            'font-family="sans-serif" font-size="10">',
@@ -44,7 +36,7 @@ def diagram(network: Network, response: dict) -> str:
         P, N = dep.shape
         t_lo, t_hi = float(np.nanmin(arr)), float(np.nanmax(dep))
         span = max(t_hi - t_lo, 1.0)
-        y_pos = positions(network, m)
+        y_pos = station_positions(network, m)
         y_hi = max(float(y_pos.max()), 1e-3)
         X = lambda t: PAD_L + (t - t_lo) / span * (W - PAD_L - PAD_R)  # noqa: E731
         Y = lambda y: top + PANEL - y / y_hi * PANEL  # noqa: E731
@@ -66,7 +58,7 @@ def diagram(network: Network, response: dict) -> str:
                 continue
             k_first = int(j - first[0]) if 0 <= j - first[0] < N else k0
             hist = k_first is not None and k_first < 2
-            colour = "#bbbbbb" if hist else COLOURS.get(int(units[0, max(0, min(N - 1, j - first[0]))]), "#000")
+            colour = HISTORY_COLOUR if hist else COLOURS.get(int(units[0, max(0, min(N - 1, j - first[0]))]), "#000")
             out.append(f'<polyline fill="none" stroke="{colour}" stroke-width="{0.8 if hist else 1.4}" '
                        f'points="{" ".join(pts)}"/>')
     for i, (u, c) in enumerate(COLOURS.items()):

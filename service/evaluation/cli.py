@@ -13,7 +13,7 @@ from service.evaluation.run import evaluate
 from service.evaluation.scaling import scaling
 from service.evaluation.scaling_report import write_scaling
 from service.learning.parallel import BACKENDS, make_executor
-from service.network.case import load_case
+from service.network.loader import load_case
 
 REPO_MODELS = Path(__file__).resolve().parents[2] / "models"
 

@@ -13,7 +13,7 @@ import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
 
-from service.mpc.episode import Controller, milp_controller
+from service.mpc.episode import EpisodeController, milp_controller
 from service.network.case import Network
 
 PAPER = {  # MODEL.md G.2: gap mean, max, std (%), CPU mean, max, std (s)
@@ -53,7 +53,7 @@ class Method:
             return f"no ensemble manifest at {self.models!r}"
         return None
 
-    def controller(self, network: Network) -> Controller:
+    def controller(self, network: Network) -> EpisodeController:
         if self.kind == "milp":
             return milp_controller(network, self.time_limit, self.mip_gap, threads=1)
         if self.kind in ("learned", "nlp"):  # the served controller: ensemble -> LP -> fallback ladder, budget T

@@ -15,7 +15,7 @@ from tqdm import tqdm
 from service.evaluation.methods import Method
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, episode
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def episode_job(job: tuple) -> dict:

@@ -29,8 +29,8 @@ from service.learning.labels import encode
 from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import ReductionSpec, state_vector
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
-from service.mpc.results import Status
-from service.network.case import load_case
+from service.mpc.results import SolveStatus
+from service.network.loader import load_case
 
 MANIFEST = "dataset.json"
 FORMAT = "resched-dataset/1"
@@ -65,10 +65,10 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
 
     def on_step(rec):
         r = rec.outcome.result
-        ok = rec.outcome.source == "milp" and r.status == Status.OPTIMAL
+        ok = rec.outcome.source == "milp" and r.status == SolveStatus.OPTIMAL
         labels = encode(net, r.integers) if ok else None
         rows.append((state_vector(net, rec.state, "full"), state_vector(net, rec.state, "reduced", settings.reduction),
-                     labels, ok, r.status.value if rec.outcome.source == "milp" else Status.INFEASIBLE.value,
+                     labels, ok, r.status.value if rec.outcome.source == "milp" else SolveStatus.INFEASIBLE.value,
                      np.nan if r.mip_gap is None else r.mip_gap, r.objective, r.solve_time, rec.stage_cost, rec.s0))
 
     controller = milp_controller(net, settings.time_limit, settings.mip_gap, threads=1)
@@ -91,8 +91,8 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
 def _counts(arrays: dict) -> dict:
     status = arrays.get("status", np.array([], dtype=str))
     return {"steps": int(len(status)), "labelled": int(np.sum(arrays.get("labelled", 0))),
-            "infeasible": int(np.sum(status == Status.INFEASIBLE.value)),
-            "time_limit": int(np.sum(status == Status.TIME_LIMIT.value)),
+            "infeasible": int(np.sum(status == SolveStatus.INFEASIBLE.value)),
+            "time_limit": int(np.sum(status == SolveStatus.TIME_LIMIT.value)),
             "solve_time": float(np.sum(arrays.get("solve_time", 0.0))), "aborted": bool(str(arrays.get("aborted", "")))}
 
 

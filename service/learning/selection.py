@@ -18,7 +18,8 @@ from service.learning.ensemble import Ensemble, policy
 from service.learning.manifest import write_models
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
-from service.network.case import Network, load_case
+from service.network.case import Network
+from service.network.loader import load_case
 
 
 def runs_ensemble(network: Network, directory: Path, names: list[str]) -> Ensemble:

@@ -22,7 +22,7 @@ from service.learning.dataset import dataset_hash, load_records
 from service.learning.labels import JointMap, class_maps
 from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import Normaliser, ReductionSpec, dimension
-from service.network.case import load_case
+from service.network.loader import load_case
 
 GRIDS = Path(__file__).parent / "grids"
 SPLIT = (0.8, 0.1, 0.1)

@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from service.mpc.diagram import train_graph
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
-from service.network.case import load_case
+from service.network.loader import load_case
 
 CONTROLLERS = ("milp",)
 

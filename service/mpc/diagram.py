@@ -10,17 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from service.network.case import Network, _parse_hhmm
-
-COLOURS = {1: "#9ecae1", 2: "#4292c6", 3: "#08519c", 4: "#08306b"}
-
-
-def station_positions(network: Network, line: int) -> np.ndarray:
-    """Position (km) of each platform's station along the line, ``[P]``."""
-    ln = network.lines[line]
-    S = ln.stations
-    pos = np.concatenate([[0.0], np.cumsum(ln.section_length[: S - 1])]) / 1000.0
-    return np.concatenate([pos, pos[::-1]])
+from service.mpc.train_graph import COLOURS, HISTORY_COLOUR, station_positions
+from service.network.case import Network
 
 
 def train_graph(network: Network, records, path: Path, title: str = "", before: int = 8) -> Path:
@@ -30,7 +21,7 @@ def train_graph(network: Network, records, path: Path, title: str = "", before: 
     give context. Platform 0 is drawn from its departure (its arrival from the depot is not a real event).
     Writes PNG or SVG by the suffix of ``path``.
     """
-    origin = _parse_hhmm(network.timetable.time_origin, "timetable.time_origin")
+    origin = network.timetable.origin_s
     fig, axes = plt.subplots(len(network.lines), 1, figsize=(12, 3.2 * len(network.lines)), squeeze=False)
     for m, ln in enumerate(network.lines):
         ax = axes[m, 0]
@@ -48,7 +39,7 @@ def train_graph(network: Network, records, path: Path, title: str = "", before: 
                 continue
             u = int(rec.units[0, j])
             hours = (t + origin) / 3600.0
-            ax.plot(hours[ok], y[ok], lw=0.6, color="#bbbbbb")
+            ax.plot(hours[ok], y[ok], lw=0.6, color=HISTORY_COLOUR)
             sel = ok & done
             if sel.sum() >= 1:
                 seg = np.flatnonzero(sel)
@@ -63,7 +54,7 @@ def train_graph(network: Network, records, path: Path, title: str = "", before: 
         ax.set_xticks(ticks)
         ax.set_xticklabels([f"{int(h) % 24:02d}:{int(round((h % 1) * 60)) % 60:02d}" for h in ticks], fontsize=8)
     handles = [plt.Line2D([], [], color=c, lw=2, label=f"{u} units") for u, c in COLOURS.items()]
-    handles.append(plt.Line2D([], [], color="#bbbbbb", lw=1, label="timetable / earlier"))
+    handles.append(plt.Line2D([], [], color=HISTORY_COLOUR, lw=1, label="timetable / earlier"))
     axes[0, 0].legend(handles=handles, loc="upper right", fontsize=7, ncol=5)
     axes[0, 0].set_title(title)
     axes[-1, 0].set_xlabel("time of day")

@@ -1,6 +1,6 @@
 """Closed-loop episodes: a plant, a pluggable controller, and the realised cost of every step.
 
-A controller is any callable ``state -> ControlOutcome``; the MILP controller lives here, the learned
+A controller is any callable ``state -> StepOutcome``; the MILP controller lives here, the learned
 controller of the learning pipeline plugs in the same way.
 """
 
@@ -24,7 +24,7 @@ from service.network.demand import Demand, expected_rates, poisson_scenario
 
 
 @dataclass(frozen=True)
-class ControlOutcome:
+class StepOutcome:
     """A controller's answer: the decision to apply and where it came from."""
 
     decision: Decision
@@ -34,8 +34,10 @@ class ControlOutcome:
     cpu: float  # s of CPU time of this process during the call: the paper's measure, robust to other load
 
 
-class Controller(Protocol):
-    def __call__(self, state: MpcState) -> ControlOutcome: ...
+class EpisodeController(Protocol):
+    """A closed-loop controller: one call per step, answering the decision to apply and where it came from."""
+
+    def __call__(self, state: MpcState) -> StepOutcome: ...
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,7 @@ class StepRecord:
     step: int
     s0: int
     state: MpcState
-    outcome: ControlOutcome
+    outcome: StepOutcome
     stage_cost: float  # nonlinear cost of the applied services (MODEL.md B.6)
 
 
@@ -75,20 +77,20 @@ class Episode:
         return float(sum(s.stage_cost for s in self.steps))
 
 
-def timed(control: Callable[[MpcState], tuple[Decision, str, MpcResult]]) -> Controller:
+def timed(control: Callable[[MpcState], tuple[Decision, str, MpcResult]]) -> EpisodeController:
     """A controller from ``state -> (decision, source, result)``: every controller's wall and CPU time is
     measured here, the same way, around the whole call."""
 
-    def run(state: MpcState) -> ControlOutcome:
+    def run(state: MpcState) -> StepOutcome:
         t0, c0 = time.perf_counter(), time.process_time()
         decision, source, result = control(state)
-        return ControlOutcome(decision, source, result, time.perf_counter() - t0, time.process_time() - c0)
+        return StepOutcome(decision, source, result, time.perf_counter() - t0, time.process_time() - c0)
 
     return run
 
 
 def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
-                    threads: int = 1) -> Controller:
+                    threads: int = 1) -> EpisodeController:
     """Solve the MILP; if it has no solution, fall back to minimum units in the planned order."""
 
     @timed
@@ -131,7 +133,7 @@ def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
     return max(0, min(steps, last - s0 + 1))
 
 
-def episode(network: Network, controller: Controller, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
+def episode(network: Network, controller: EpisodeController, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
             forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None) -> Episode:
     """Run a whole episode and keep the plant (for checks and diagrams)."""
     realised, predicted = scenario(network, spec, forecast)

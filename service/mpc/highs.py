@@ -16,7 +16,7 @@ import numpy as np
 
 from service.errors import SolverError
 from service.mpc.problem import Problem, integer_values, schedule
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.state import Integers
 
 
@@ -39,13 +39,13 @@ _quiet_first_instance()
 WARM_OPTIONS = {"simplex_dual_edge_weight_strategy": 1, "dual_simplex_cost_perturbation_multiplier": 0.0}
 _HS = highspy.HighsModelStatus
 _STATUS = {
-    _HS.kOptimal: Status.OPTIMAL,
-    _HS.kInfeasible: Status.INFEASIBLE,
-    _HS.kUnboundedOrInfeasible: Status.INFEASIBLE,
-    _HS.kUnbounded: Status.UNBOUNDED,
-    _HS.kTimeLimit: Status.TIME_LIMIT,
-    _HS.kInterrupt: Status.TIME_LIMIT,
-    _HS.kHighsInterrupt: Status.TIME_LIMIT,
+    _HS.kOptimal: SolveStatus.OPTIMAL,
+    _HS.kInfeasible: SolveStatus.INFEASIBLE,
+    _HS.kUnboundedOrInfeasible: SolveStatus.INFEASIBLE,
+    _HS.kUnbounded: SolveStatus.UNBOUNDED,
+    _HS.kTimeLimit: SolveStatus.TIME_LIMIT,
+    _HS.kInterrupt: SolveStatus.TIME_LIMIT,
+    _HS.kHighsInterrupt: SolveStatus.TIME_LIMIT,
 }
 
 
@@ -119,10 +119,10 @@ class HighsModel:
         h.run()
         elapsed = time.perf_counter() - t0
         info = h.getInfo()
-        status = _STATUS.get(h.getModelStatus(), Status.ERROR)
+        status = _STATUS.get(h.getModelStatus(), SolveStatus.ERROR)
         has_solution = info.primal_solution_status == 2  # kSolutionStatusFeasible
-        if status == Status.TIME_LIMIT and not has_solution:
-            status = Status.TIME_LIMIT_NO_SOLUTION
+        if status == SolveStatus.TIME_LIMIT and not has_solution:
+            status = SolveStatus.TIME_LIMIT_NO_SOLUTION
         iterations = int(info.simplex_iteration_count)
         gap = float(info.mip_gap) if milp else None
         nodes = int(info.mip_node_count) if milp else None

@@ -30,10 +30,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import casadi
 import numpy as np
 
-from service.mpc.episode import Controller, timed
+from service.mpc.episode import EpisodeController, timed
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.state import HISTORY, Integers, MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
@@ -57,12 +57,12 @@ IPOPT = {
 # Ipopt's return statuses as outcomes (the acceptable level is the early termination above); any other
 # (restoration failure, an evaluation error) is an error.
 _STATUS = {
-    "Solve_Succeeded": Status.OPTIMAL,
-    "Solved_To_Acceptable_Level": Status.OPTIMAL,
-    "Maximum_WallTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_Iterations_Exceeded": Status.TIME_LIMIT,
-    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Solve_Succeeded": SolveStatus.OPTIMAL,
+    "Solved_To_Acceptable_Level": SolveStatus.OPTIMAL,
+    "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_CpuTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_Iterations_Exceeded": SolveStatus.TIME_LIMIT,
+    "Infeasible_Problem_Detected": SolveStatus.INFEASIBLE,
 }
 
 
@@ -159,10 +159,10 @@ class NlpModel:
         try:
             sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=p.row_lower[self.rows], ubg=p.row_upper[self.rows])
         except RuntimeError:  # casadi raises where Ipopt itself fails (e.g. an evaluation error)
-            return MpcResult(Status.ERROR, None, None, None, time.perf_counter() - t0, 0)
+            return MpcResult(SolveStatus.ERROR, None, None, None, time.perf_counter() - t0, 0)
         elapsed = time.perf_counter() - t0
         stats = solver.stats()
-        status = _STATUS.get(stats["return_status"], Status.ERROR)
+        status = _STATUS.get(stats["return_status"], SolveStatus.ERROR)
         iterations = int(stats.get("iter_count", 0))
         if not status.feasible:
             return MpcResult(status, None, None, None, elapsed, iterations)
@@ -195,7 +195,7 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     return replace(res, build_time=build)
 
 
-def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.0) -> Controller:
+def nlp_controller(network: Network, inner: EpisodeController, time_limit: float = 240.0) -> EpisodeController:
     """The inner controller picks the integers (and its LP is the start); the NLP re-optimises the times.
 
     Learning + NLP (paper IV, VI): the served learned controller answers as always (first feasible network,

@@ -10,7 +10,7 @@ import numpy as np
 from service.mpc.state import Decision, Integers
 
 
-class Status(StrEnum):
+class SolveStatus(StrEnum):
     """Outcome of a solve. ``feasible`` statuses carry a schedule."""
 
     OPTIMAL = "optimal"
@@ -22,7 +22,7 @@ class Status(StrEnum):
 
     @property
     def feasible(self) -> bool:
-        return self in (Status.OPTIMAL, Status.TIME_LIMIT)
+        return self in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT)
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class LineSchedule:
 class MpcResult:
     """A solved (or not) MPC problem. ``lines``, ``integers`` and ``objective`` are None unless feasible."""
 
-    status: Status
+    status: SolveStatus
     objective: float | None
     integers: Integers | None
     lines: tuple[LineSchedule, ...] | None

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from service.errors import CaseError
-from service.network.case import Network, _parse_hhmm
+from service.network.case import Network, parse_hhmm
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ def _read_flows(network: Network, line: int, path: Path | None) -> np.ndarray:
         raise CaseError(f"{path}: flows must be finite and >= 0")
     first = header[0] == "TimeSlot" and [r[0] for r in body]
     if first:
-        start = _parse_hhmm(network.demand["first_slot"], "demand.first_slot")
+        start = parse_hhmm(network.demand["first_slot"], "demand.first_slot")
         labels = [r.split("-")[0] for r in first]
         hhmm = f"{start // 3600:02d}:{start % 3600 // 60:02d}"
         if hhmm not in labels:

@@ -9,5 +9,5 @@ from service.mpc.episode import EpisodeSpec, episode
 def test_closed_loop_with_the_fallback_ladder(tiny):
     ep = episode(tiny, closed_loop_controller(tiny, EmptyEnsemble()), EpisodeSpec.draw(tiny, 3), steps=4, horizon=8)
     assert len(ep.steps) == 4
-    assert {s.outcome.source for s in ep.steps} <= {"fallback:shift", "fallback:min_units", "fallback:milp"}
+    assert {s.outcome.source for s in ep.steps} <= {"fallback:shift", "fallback:keep_order", "fallback:milp"}
     assert check_plant(tiny, ep.plant) == []

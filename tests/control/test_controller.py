@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tests.control.control_support import HORIZON, FixedPredictor
-from service.control.controller import MILP, MIN_UNITS, SHIFT, ControlConfig, Controller, Outcome
+from service.control.controller import MILP, KEEP_ORDER, SHIFT, ControlConfig, Controller, ControlStatus
 from service.control.predictor import EmptyEnsemble
 from service.errors import StateError
 from service.mpc.heuristics import keep_order
@@ -16,7 +16,7 @@ INFEASIBLE_UNITS = 4  # 4 units on every service of the tiny case exhausts the d
 def feasible(network, state, res):
     from service.mpc.checker import check_window
 
-    assert res.outcome == Outcome.OK and check_window(network, state, res.result) == []
+    assert res.status == ControlStatus.OK and check_window(network, state, res.result) == []
     return True
 
 
@@ -43,25 +43,25 @@ def test_infeasible_prediction_falls_back_to_the_shifted_plan(tiny, plant_state)
 
 def test_empty_ensemble_goes_straight_to_the_ladder(tiny, plant_state):
     res = Controller(tiny, EmptyEnsemble()).decide(plant_state)
-    assert res.outcome == Outcome.OK and res.networks_tried == 0 and res.source == SHIFT
+    assert res.status == ControlStatus.OK and res.networks_tried == 0 and res.source == SHIFT
     assert res.model_version == "none"
 
 
-def test_ladder_reaches_min_units_then_milp(tiny, plant_state, monkeypatch):
+def test_ladder_reaches_keep_order_then_milp(tiny, plant_state, monkeypatch):
     import service.control.controller as c
 
     bad = keep_order(tiny, HORIZON, INFEASIBLE_UNITS)
     monkeypatch.setattr(c, "initial_plan", lambda net, h: bad)
-    assert Controller(tiny, EmptyEnsemble()).decide(plant_state).source == MIN_UNITS
+    assert Controller(tiny, EmptyEnsemble()).decide(plant_state).source == KEEP_ORDER
     monkeypatch.setattr(c, "keep_order", lambda net, h: bad)
     res = Controller(tiny, EmptyEnsemble()).decide(plant_state)
     assert res.source == MILP and feasible(tiny, plant_state, res)
-    assert [a.source for a in res.attempts] == [SHIFT, MIN_UNITS, MILP]
+    assert [a.source for a in res.attempts] == [SHIFT, KEEP_ORDER, MILP]
 
 
 def test_infeasible_state_is_a_typed_outcome(tiny, infeasible_state):
     res = Controller(tiny, FixedPredictor(tiny, [1])).decide(infeasible_state)
-    assert res.outcome == Outcome.INFEASIBLE and res.result is None and res.source is None
+    assert res.status == ControlStatus.INFEASIBLE and res.result is None and res.source is None
     assert "infeasible" in res.reason
     with pytest.raises(ValueError):
         res.decision()
@@ -72,11 +72,11 @@ def test_exhausted_budget_yields_feasible_or_typed_failure(tiny, plant_state):
     ctl = Controller(tiny, FixedPredictor(tiny, [INFEASIBLE_UNITS] * 5),
                      ControlConfig(budget_s=1.0, milp_s=1.0), clock=lambda: next(ticks))
     res = ctl.decide(plant_state)
-    assert res.outcome == Outcome.BUDGET_EXHAUSTED and res.result is None and "budget" in res.reason
+    assert res.status == ControlStatus.BUDGET_EXHAUSTED and res.result is None and "budget" in res.reason
     for budget in (1e-9, 1e-3, 0.05):
         res = Controller(tiny, FixedPredictor(tiny, [INFEASIBLE_UNITS] * 3)).decide(plant_state, budget_s=budget)
-        assert (res.outcome == Outcome.OK and res.result.status.feasible) or (
-            res.outcome == Outcome.BUDGET_EXHAUSTED and res.result is None)
+        assert (res.status == ControlStatus.OK and res.result.status.feasible) or (
+            res.status == ControlStatus.BUDGET_EXHAUSTED and res.result is None)
 
 
 def test_parallel_top_k_returns_the_cheapest_feasible(tiny, plant_state):
@@ -119,7 +119,7 @@ def test_broken_predictor_falls_back(tiny, plant_state):
             raise RuntimeError("boom")
 
     res = Controller(tiny, Broken(tiny, [1])).decide(plant_state)
-    assert res.outcome == Outcome.OK and res.source == SHIFT and res.attempts[0].source == "infer"
+    assert res.status == ControlStatus.OK and res.source == SHIFT and res.attempts[0].source == "infer"
 
 
 def test_a_state_that_does_not_fit_raises(tiny, plant_state):
@@ -132,7 +132,7 @@ def test_a_state_that_does_not_fit_raises(tiny, plant_state):
 def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
     """The first real request starts warm from the warm-up's LP, but the warm-up is not a previous answer."""
     ctl = Controller(tiny, FixedPredictor(tiny, [2]))
-    assert ctl.decide(plant_state, record=False).outcome == Outcome.OK
+    assert ctl.decide(plant_state, record=False).status == ControlStatus.OK
     assert HORIZON in ctl._basis and ctl._previous == {}
     kept = ctl._basis[HORIZON]
     ctl.decide(plant_state, record=False)

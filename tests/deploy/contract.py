@@ -34,7 +34,7 @@ EXPOSED = COUNTERS | GAUGES | {h + s for h in HISTOGRAMS for s in HISTOGRAM_SUFF
 
 OUTCOMES = {"ok", "infeasible", "invalid", "unauthorized", "conflict", "overloaded", "too_large", "error"}
 STAGES = {"reduce", "infer", "solve", "persist", "total"}
-SOURCE = re.compile(r"^(network:\d+|fallback:(shift|min_units|milp))$")
+SOURCE = re.compile(r"^(network:\d+|fallback:(shift|keep_order|milp))$")
 CONTROL_STEP_S = 240
 
 

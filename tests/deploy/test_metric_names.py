@@ -141,7 +141,7 @@ def scrape(tmp_path_factory) -> set[str]:
         from service.api.codec import state_to_body
         from service.mpc.episode import EpisodeSpec, scenario
         from service.mpc.plant import Plant
-        from service.network.case import load_case
+        from service.network.loader import load_case
         from service.settings import load_settings
     except ImportError as exc:
         pytest.skip(f"the service (service.api.app.create_app) is not importable yet: {exc}")

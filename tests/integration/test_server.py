@@ -15,7 +15,7 @@ from service.api.codec import decision_from_body, state_to_body
 from service.mpc.checker import check_plant
 from service.mpc.episode import EpisodeSpec, applied_cost, scenario
 from service.mpc.plant import Plant
-from service.network.case import load_case
+from service.network.loader import load_case
 
 HORIZON = 10
 KEY = "integration-key"

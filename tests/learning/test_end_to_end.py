@@ -50,7 +50,7 @@ def test_loaded_ensemble_drives_the_learned_controller(models, tiny):
                  on_step=lambda rec: [check(tiny, c) == [] or pytest.fail("invalid candidate")
                                       for c in ens.predict(rec.state)])
     assert len(ep.steps) == 3 and np.isfinite(ep.cost)
-    assert all(s.outcome.source in ("network:0", "network:1", "fallback:shift", "fallback:min_units", "fallback:milp")
+    assert all(s.outcome.source in ("network:0", "network:1", "fallback:shift", "fallback:keep_order", "fallback:milp")
                for s in ep.steps)
 
 

@@ -92,7 +92,7 @@ def test_beijing_closed_loop_passes_the_checker(beijing):
 @pytest.mark.parametrize("case, horizon, steps", [("tiny", 8, 15)])
 def test_forecast_error_keeps_every_step_feasible(case, horizon, steps):
     """The controller sees the expected rates while the plant samples: the MILP must stay feasible."""
-    from service.network.case import load_case
+    from service.network.loader import load_case
 
     net = load_case(case)
     ep = episode(net, milp_controller(net), EpisodeSpec.draw(net, 30), steps=steps, horizon=horizon,

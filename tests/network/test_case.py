@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from service.errors import CaseError
-from service.network.case import DATA, build_network, load_case
+from service.network.loader import DATA, build_network, load_case
 
 # MODEL.md A.3: window offsets measured in the authors' code.
 DELTA = {

@@ -80,7 +80,7 @@ def _body(request_id: str) -> dict:
     from service.api.codec import state_to_body
     from service.mpc.episode import EpisodeSpec, scenario
     from service.mpc.plant import Plant
-    from service.network.case import load_case
+    from service.network.loader import load_case
 
     net = load_case("tiny")
     spec = EpisodeSpec.draw(net, 3)
