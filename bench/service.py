@@ -110,7 +110,7 @@ def main() -> int:
         "case": args.case, "horizon": args.horizon, "steps": len(rows), "models": models.get("version"),
         "ensemble_size": models.get("size"), "machine": platform.platform(), "python": platform.python_version(),
         "latency_s": lat, "cold_lp_s": cold,
-        "stages_s": {k: stats([r["timings"][k] for r in rows]) for k in ("reduce", "infer", "solve", "persist", "total")},
+        "stages_s": {k: stats([r["timings"][k] for r in rows]) for k in ("convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total")},
         "sources": {s: sum(r["source"] == s for r in rows) for s in sorted({r["source"] for r in rows})},
         "ratios": {"p50_latency_over_p50_cold_lp": lat["p50"] / cold["p50"]},
         "targets": {"p50_latency_over_p50_cold_lp": "<= 0.5", "milp_1e-3_mean_over_latency_mean": ">= 25",

@@ -7,6 +7,7 @@
     ├── StorageError        the database failed (connection, migration, query); wraps the SQLAlchemy error
     ├── EnsembleError       a models directory is missing, damaged, or made for another case or format
     ├── SolverError         HiGHS refused a model or a call (not an outcome: "infeasible" is a status)
+    ├── EpisodeError        a closed-loop episode stopped where a whole one is required (ensemble selection)
     └── ProblemError        (service.api.problems) an answer the API gives as problem+json; the API maps the
                             errors above to it at its edge
 
@@ -58,3 +59,7 @@ class EnsembleError(ReschedError):
 
 class SolverError(ReschedError, RuntimeError):
     """HiGHS refused a model, a basis or a call on a model in the wrong mode."""
+
+
+class EpisodeError(ReschedError, RuntimeError):
+    """A closed-loop episode ended without a schedule where only a whole episode can be scored."""

@@ -99,6 +99,30 @@ def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: D
     return MpcState(int(req.s0), int(N), tuple(lines))
 
 
+def network_body(network: Network, horizon: int) -> dict:
+    """The body of GET /network: lines, stations, platforms, the array shapes a client must send, the timetable."""
+    ops, tt = network.operations, network.timetable
+    lines = []
+    for ln in network.lines:
+        P = ln.platforms
+        lines.append({
+            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
+                                                           zip(ln.station_codes, ln.station_names)],
+            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
+            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
+            "return_lag": list(ln.return_lag),
+            "shapes": {f: [P, HISTORY] for f in PAIRS} | {"waiting": [P], "rates": [P, horizon + 1], "depot": []},
+        })
+    return {"api_version": API_VERSION, "name": network.name, "digest": network.digest, "horizon": horizon,
+            "history": HISTORY, "lines": lines,
+            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
+                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
+            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
+            "transfers": [{"line": network.lines[t.line].code, "platform": t.platform,
+                           "from_line": network.lines[t.src_line].code, "from_platform": t.src_platform}
+                          for t in network.transfers]}
+
+
 def state_to_body(network: Network, state: MpcState, request_id: str | None = None, rates: bool = True,
                   service_day: date | None = None) -> dict:
     """The request body of a domain state (the dispatch simulator and the shipped example use this)."""

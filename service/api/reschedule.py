@@ -10,19 +10,44 @@ from __future__ import annotations
 import logging
 import time
 import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import datetime
 
 from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
-from service.api.runtime import Runtime
 from service.api.schemas import RescheduleRequest
-from service.control.controller import ControlResult, ControlStatus
+from service.control.controller import ControlResult, ControlStatus, Controller
 from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
+from service.network.case import Network
+from service.network.demand import Demand
 from service.observability import metrics
-from service.storage.repository import NewDecision, body_hash
+from service.storage.repository import NewDecision, Repository, body_hash
 
 log = logging.getLogger("resched")
+
+
+@dataclass(frozen=True)
+class Serving:
+    """What one POST /reschedule needs, named: the network and its expected demand, the server's horizon, the
+    repository and the controller (and the ensemble size, for the provenance)."""
+
+    network: Network
+    expected: Demand
+    horizon: int
+    repo: Repository
+    controller: Controller
+    ensemble_size: int
+
+
+@dataclass(frozen=True)
+class ShadowLimits:
+    """The shadow MILP's time limit (s), relative gap and HiGHS threads."""
+
+    time_limit_s: float
+    mip_gap: float
+    threads: int
 
 
 def _conflict(request_id: str) -> ProblemError:
@@ -34,14 +59,17 @@ def _replay(stored: dict) -> dict:
     return stored | {"replayed": True}
 
 
-def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[dict, ControlResult | None]:
-    """The response body of ``req`` (and the control result when computed here, for the shadow check)."""
+def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[dict, ControlResult | None]:
+    """The response body of ``req`` (and the control result when computed here, for the shadow check).
+
+    Catches only what it answers: a state the validator refuses (422) and a storage failure (503).
+    """
     t0 = time.perf_counter()
     body = req.model_dump(mode="json")
     digest = body_hash(body)
     if req.request_id is not None:
         try:
-            found = rt.repo.find_request(req.request_id, digest)
+            found = sv.repo.find_request(req.request_id, digest)
         except StorageError as exc:
             raise _storage(exc) from exc
         if found is not None and found.conflict:
@@ -49,21 +77,20 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
         if found is not None and found.response is not None:
             metrics.requests_total.labels("ok" if found.response.get("status") == "ok" else "infeasible").inc()
             return _replay(found.response), None
-    state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
-    t_state = time.perf_counter() - t0
+    state = to_state(sv.network, req, sv.horizon, sv.expected)
+    t_convert = time.perf_counter() - t0
     try:
-        cr = rt.controller.decide(state)
+        cr = sv.controller.decide(state)
     except StateError as exc:  # the validator's violations, named by the request's line index
         raise invalid_state(req, exc) from exc
-    timings = dict(cr.timings)
-    timings["reduce"] = timings.get("reduce", 0.0) + t_state
+    timings = {"convert": t_convert} | cr.timings
     schedule_id = uuid.uuid4().hex
     day = req.service_day or received_at.date()
-    response = response_body(rt.network, state, cr, schedule_id, req.request_id, day, len(rt.ensemble),
+    response = response_body(sv.network, state, cr, schedule_id, req.request_id, day, sv.ensemble_size,
                              timings | {"persist": None, "total": None})
     t_p = time.perf_counter()
     try:
-        stored = rt.repo.save(req.request_id, received_at, digest, body, NewDecision(
+        stored = sv.repo.save(req.request_id, received_at, digest, body, NewDecision(
             id=schedule_id, s0=state.s0, status=cr.status.value, source=cr.source, objective=cr.objective,
             model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
     except StorageError as exc:
@@ -101,20 +128,21 @@ def _observe(cr: ControlResult, timings: dict) -> None:
         metrics.last_decision_timestamp.set(time.time())
 
 
-def shadow_check(rt: Runtime, schedule_id: str, req: RescheduleRequest, served: float) -> None:
-    """Solve the MILP of the same state (time-limited) and store and export the served decision's gap to it."""
+def shadow_check(sv: Serving, limits: ShadowLimits, schedule_id: str, req: RescheduleRequest, served: float,
+                 release: Callable[[], None]) -> None:
+    """Solve the MILP of the same state (time-limited) and store and export the served decision's gap to it;
+    ``release`` frees the shadow slot however it ends."""
     try:
-        state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
-        res = solve_milp(rt.network, state, rt.settings.shadow_time_limit_s, rt.settings.shadow_mip_gap,
-                         rt.settings.highs_threads)
+        state = to_state(sv.network, req, sv.horizon, sv.expected)
+        res = solve_milp(sv.network, state, limits.time_limit_s, limits.mip_gap, limits.threads)
         if res.objective is None:
-            rt.repo.set_shadow(schedule_id, None, None)
+            sv.repo.set_shadow(schedule_id, None, None)
             return
         gap = (served - res.objective) / max(abs(res.objective), 1e-9)
-        rt.repo.set_shadow(schedule_id, res.objective, gap)
+        sv.repo.set_shadow(schedule_id, res.objective, gap)
         metrics.shadow_gap.observe(max(gap, 0.0))
         metrics.shadow_gap_last.set(gap)
     except Exception as exc:  # noqa: BLE001 - the drift monitor must never affect serving
         log.warning("shadow check of %s failed: %s", schedule_id, exc)
     finally:
-        rt.shadow_slot.release()
+        release()

@@ -12,6 +12,7 @@ from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
+from service.api.codec import network_body
 from service.api.problems import MEDIA_TYPE, ProblemError
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
@@ -19,7 +20,6 @@ from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
 from service.control.controller import ControlStatus
-from service.mpc.state import HISTORY
 from service.observability import metrics
 
 router = APIRouter()
@@ -53,7 +53,8 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONRes
     rt.inflight += 1
     try:
         loop = asyncio.get_running_loop()
-        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc))
+        sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, rt.controller, len(rt.ensemble))
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc))
     finally:
         rt.inflight -= 1
     task = None
@@ -61,7 +62,10 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONRes
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:
-                rt.shadow_executor.submit(usecase.shadow_check, rt, body["schedule_id"], req, cr.objective)
+                limits = usecase.ShadowLimits(rt.settings.shadow_time_limit_s, rt.settings.shadow_mip_gap,
+                                              rt.settings.highs_threads)
+                rt.shadow_executor.submit(usecase.shadow_check, sv, limits, body["schedule_id"], req, cr.objective,
+                                          rt.shadow_slot.release)
             except RuntimeError:  # shutting down
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
@@ -93,29 +97,7 @@ def get_diagram(schedule_id: str, rt: RuntimeDep) -> Response:
 @router.get("/network", dependencies=[ReadAuth], tags=["reference"])
 def get_network(rt: RuntimeDep) -> dict:
     """The case: lines, stations, platforms, N_p and the array shapes a client must send."""
-    net, N = rt.network, rt.settings.horizon
-    ops, tt = net.operations, net.timetable
-    lines = []
-    for ln in net.lines:
-        P = ln.platforms
-        lines.append({
-            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
-                                                           zip(ln.station_codes, ln.station_names)],
-            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
-            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
-            "return_lag": list(ln.return_lag),
-            "shapes": {f: [P, HISTORY] for f in ("departure", "arrival", "running", "units", "boarded", "arrived",
-                                                  "transferred", "planned_arrival")}
-                      | {"waiting": [P], "rates": [P, N + 1], "depot": []},
-        })
-    return {"api_version": API_VERSION, "name": net.name, "digest": net.digest, "horizon": N, "history": HISTORY,
-            "lines": lines,
-            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
-                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
-            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
-            "transfers": [{"line": net.lines[t.line].code, "platform": t.platform,
-                           "from_line": net.lines[t.src_line].code, "from_platform": t.src_platform}
-                          for t in net.transfers]}
+    return network_body(rt.network, rt.settings.horizon)
 
 
 @router.get("/models", dependencies=[ReadAuth], tags=["reference"])

@@ -1,28 +1,28 @@
 """The service's process-wide state and its lifecycle: network, database, model registry, workers.
 
-The model registry moves through named states (``loading -> warming -> ready`` or ``failed``), in a thread
-started by the lifespan so the server answers ``/healthz`` and ``/readyz`` (false) while models load.
-Warming solves one real state (the plant's, at a drawn episode start) so the first request is not cold.
+The model lifecycle is :class:`service.control.registry.ModelRegistry` (``loading -> warming -> ready`` or
+``failed``); the runtime runs its ``load()`` in a thread started by the lifespan so the server answers
+``/healthz`` and ``/readyz`` (false) while models load, and gives it the warm-up state (the plant's, at a
+drawn episode start, so the first request is not cold) and what to do once loaded (export the version,
+restore the previous plan).
 """
 
 from __future__ import annotations
 
 import logging
-import sys
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
-from enum import StrEnum
 
 from service.api.codec import integers_from_body
-from service.control.controller import ControlConfig, Controller
-from service.control.predictor import EmptyEnsemble, Predictor
-from service.control.registry import load_predictor
+from service.control.controller import ControlConfig
+from service.control.predictor import Predictor
+from service.control.registry import ModelRegistry, ModelState, Served
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
+from service.mpc.state import MpcState
 from service.network.case import Network
-from service.network.loader import load_case
 from service.network.demand import expected_rates
+from service.network.loader import load_case
 from service.observability import metrics
 from service.settings import Settings
 from service.storage.database import make_engine, ping, sessions
@@ -31,34 +31,50 @@ from service.storage.repository import Repository
 
 log = logging.getLogger("resched")
 
-
-class ModelState(StrEnum):
-    LOADING = "loading"
-    WARMING = "warming"
-    READY = "ready"
-    FAILED = "failed"
+__all__ = ["ModelState", "Runtime"]
 
 
 class Runtime:
     """Everything a request needs, built once per process (see :func:`service.api.app.create_app`)."""
 
     def __init__(self, settings: Settings, network: Network | None = None, predictor: Predictor | None = None):
+        s = settings
         self.settings = settings
-        self.network = network or load_case(settings.case)
+        self.network = network or load_case(s.case)
         self.expected = expected_rates(self.network)
-        self.engine = make_engine(settings.url)
+        self.engine = make_engine(s.url)
         self.repo = Repository(sessions(self.engine))
-        self.state = ModelState.LOADING
-        self.error: str | None = None
-        self.ensemble: Predictor = EmptyEnsemble("not loaded yet")
-        self._given = predictor
-        self.controller: Controller | None = None
-        self.executor = ThreadPoolExecutor(settings.max_concurrency, thread_name_prefix="control")
+        self.registry = ModelRegistry(
+            self.network, s.models_dir,
+            ControlConfig(budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k,
+                          highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests),
+            warm_state=self._warm_state, predictor=predictor, torch_threads=s.torch_threads,
+            on_loaded=self._on_loaded)
+        self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")
         self.shadow_executor = ThreadPoolExecutor(1, thread_name_prefix="shadow")
         self.shadow_slot = threading.BoundedSemaphore(1)  # at most one shadow MILP queued or running
         self.inflight = 0
         self._loader: threading.Thread | None = None
         self._stop = threading.Event()
+
+    # ------------------------------------------------------------------------------------------ the models
+
+    @property
+    def state(self) -> ModelState:
+        return self.registry.state
+
+    @property
+    def error(self) -> str | None:
+        return self.registry.error
+
+    @property
+    def ensemble(self) -> Predictor:
+        return self.registry.predictor
+
+    @property
+    def controller(self):
+        """The served controller, or None before the models are loaded."""
+        return None if self.registry.current is None else self.registry.current.controller
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -72,34 +88,23 @@ class Runtime:
         self._loader.start()
 
     def _load(self) -> None:
-        s = self.settings
         try:
-            if self._stop.wait(s.warm_delay_s):
+            if self._stop.wait(self.settings.warm_delay_s):
                 return
-            predictor = self._given or load_predictor(s.models_dir, self.network)
-            if len(predictor) and "torch" in sys.modules:
-                sys.modules["torch"].set_num_threads(s.torch_threads)
-            self.ensemble = predictor
-            metrics.model_loaded.labels(predictor.version).set(1)
-            self.controller = Controller(self.network, predictor, ControlConfig(
-                budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
-                warm_across_requests=s.warm_across_requests))
-            self._restore_previous_plan()
-            self.state = ModelState.WARMING
-            t = time.perf_counter()
-            spec = EpisodeSpec.draw(self.network, 0)
-            plant = Plant(self.network, self.expected, spec.s0, spec.depot)
-            res = self.controller.decide(plant.state(s.horizon), record=False)
-            log.info("warmed on s0=%d: %s via %s in %.3f s", spec.s0, res.status, res.source, time.perf_counter() - t)
-            self.state = ModelState.READY
-        except Exception as exc:  # noqa: BLE001 - a failed load is a state readiness reports, not a crash
-            self.error = f"{type(exc).__name__}: {exc}"
-            self.state = ModelState.FAILED
-            log.error("model registry failed: %s", self.error)
+            self.registry.load()
         finally:
             self.refresh_ready()
 
-    def _restore_previous_plan(self) -> None:
+    def _warm_state(self) -> MpcState:
+        """The plant's state at a drawn episode start: the warm-up solves a real state."""
+        spec = EpisodeSpec.draw(self.network, 0)
+        return Plant(self.network, self.expected, spec.s0, spec.depot).state(self.settings.horizon)
+
+    def _on_loaded(self, served: Served) -> None:
+        metrics.model_loaded.labels(served.predictor.version).set(1)
+        self._restore_previous_plan(served)
+
+    def _restore_previous_plan(self, served: Served) -> None:
         """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
         previous plan, survives a restart. Best effort: another case or horizon, or a database error, is skipped."""
         try:
@@ -110,7 +115,7 @@ class Runtime:
         except Exception as exc:  # noqa: BLE001 - without it the ladder starts from the initial plan, as before
             log.warning("previous plan not restored: %s: %s", type(exc).__name__, exc)
             return
-        self.controller.restore(int(body["s0"]), integers, self.settings.horizon)
+        served.controller.restore(int(body["s0"]), integers, self.settings.horizon)
         log.info("previous plan restored from the decision for s0=%d", body["s0"])
 
     def db_ok(self) -> bool:
@@ -126,7 +131,6 @@ class Runtime:
         self._stop.set()
         self.executor.shutdown(wait=True)
         self.shadow_executor.shutdown(wait=False, cancel_futures=True)
-        if self.controller is not None:
-            self.controller.close()
+        self.registry.close()
         self.engine.dispose()
         metrics.ready.set(0)

@@ -97,8 +97,12 @@ class Provenance(BaseModel):
 
 
 class Timings(BaseModel):
-    reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
-    infer: float = Field(description="ensemble inference (s)")
+    convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
+    # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
+    validate_s: float = Field(alias="validate", description="the validator on the state (s)")
+    assemble: float = Field(description="the LP/MILP arrays and loading them into HiGHS (s)")
+    reduce: float = Field(description="the ensemble's state reduction and normalisation (s; 0 without an ensemble)")
+    infer: float = Field(description="the networks' forward passes and decoding (s)")
     solve: float = Field(description="every LP/MILP attempt (s)")
     persist: float | None = Field(None, description="storing request and decision (s); null in a stored copy")
     total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")

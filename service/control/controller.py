@@ -6,8 +6,10 @@ threads (each its own ``Highs``) and the cheapest feasible of the batch wins. Wh
 ladder is (a) the shifted previous plan, (b) minimum composition in the planned order, (c) a short MILP.
 The whole call keeps to a wall-time budget: every solve gets the time that is left.
 
-Stages timed here: ``reduce`` (validation and problem assembly of the state), ``infer`` (the ensemble) and
-``solve`` (every LP/MILP attempt). The answer is data (:class:`ControlResult` with a :class:`ControlStatus`); only misuse raises.
+Stages timed here, each named for what it times: ``validate`` (the validator on the state), ``assemble``
+(the LP/MILP arrays and loading them into HiGHS, with the previous basis), ``reduce`` (the ensemble's state
+reduction and normalisation; 0 for a predictor without that stage), ``infer`` (the networks' forward passes
+and decoding) and ``solve`` (every LP/MILP attempt). The answer is data (:class:`ControlResult` with a :class:`ControlStatus`); only misuse raises.
 """
 
 from __future__ import annotations
@@ -16,28 +18,19 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Callable
 
-from service.control.predictor import Predictor
+from service.control.predictor import Predictor, StagedPredictor
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
-from service.mpc.results import MpcResult, SolveStatus
+from service.mpc.results import ControlStatus, MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
 
 SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
-
-
-class ControlStatus(StrEnum):
-    """What a control call produced. Only ``ok`` carries a schedule."""
-
-    OK = "ok"
-    INFEASIBLE = "infeasible"  # every rung solved to infeasibility: no schedule satisfies the constraints
-    BUDGET_EXHAUSTED = "budget_exhausted"  # the time budget ran out before any rung found a schedule
 
 
 @dataclass(frozen=True)
@@ -68,7 +61,7 @@ class ControlResult:
     attempts: tuple[Attempt, ...]
     networks_tried: int
     model_version: str
-    timings: dict[str, float] = field(default_factory=dict)  # s per stage: reduce, infer, solve
+    timings: dict[str, float] = field(default_factory=dict)  # s per stage: validate, assemble, reduce, infer, solve
     reason: str | None = None
 
     @property
@@ -122,6 +115,7 @@ class Controller:
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
         check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        t_valid = clock()
         problem, _ = assemble(self.network, state)
         session = LpSession.assembled(problem, cfg.highs_threads)
         if cfg.warm_across_requests:
@@ -134,14 +128,22 @@ class Controller:
                     pass
         t1 = clock()
         attempts: list[Attempt] = []
+        t_reduced = t1
+        candidates: list[Integers] = []
         try:
             with self._infer_lock:
-                candidates = list(self.ensemble.predict(state)) if len(self.ensemble) else []
+                if isinstance(self.ensemble, StagedPredictor) and len(self.ensemble):
+                    x = self.ensemble.reduce(state)
+                    t_reduced = clock()
+                    candidates = list(self.ensemble.infer(x))
+                elif len(self.ensemble):
+                    candidates = list(self.ensemble.predict(state))
         except Exception as exc:  # noqa: BLE001 - a broken network must not stop the fallbacks
             attempts.append(Attempt("infer", f"error: {type(exc).__name__}: {exc}"[:200], clock() - t1))
             candidates = []
         t2 = clock()
-        timings = {"reduce": t1 - t0, "infer": t2 - t1}
+        timings = {"validate": t_valid - t0, "assemble": t1 - t_valid, "reduce": t_reduced - t1,
+                   "infer": t2 - t_reduced}
 
         def finish(status, source, res, tried, reason=None, model=None):
             timings["solve"] = clock() - t2

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from service.mpc.state import Integers, MpcState
 
 
@@ -23,6 +25,15 @@ class Predictor(Protocol):
     def __len__(self) -> int: ...
 
     def predict(self, state: MpcState) -> list[Integers]: ...
+
+
+@runtime_checkable
+class StagedPredictor(Predictor, Protocol):
+    """A predictor whose two stages the controller times apart: the state reduction, then the networks."""
+
+    def reduce(self, state: MpcState) -> np.ndarray: ...
+
+    def infer(self, x: np.ndarray) -> list[Integers]: ...
 
 
 class EmptyEnsemble:

@@ -21,22 +21,20 @@ from service.network.loader import load_case
 def episode_job(job: tuple) -> dict:
     """Run one method on one episode; returns per-step realised costs, times and sources.
 
-    A controller that finds no schedule ends the episode there: the steps so far are kept and ``aborted``
-    says why, so one failed episode does not cost the other jobs' results.
+    A controller that finds no schedule answers so (status and reason) and the episode ends there: the steps so
+    far are kept and ``aborted`` records why, so one failed episode does not cost the other jobs' results.
     """
     method_dict, case, seed, steps, horizon = job
     method = Method(**method_dict)
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
-    records = []
-    aborted = None
-    try:
-        episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=records.append)
-    except RuntimeError as exc:  # the controller's "no schedule" (closed_loop_controller, fallback)
-        aborted = str(exc)
+    ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast)
+    records = ep.steps
+    stopped = ep.stopped
     return {
         "method": method.key, "seed": seed, "s0": spec.s0, "cost": float(sum(s.stage_cost for s in records)),
-        "aborted": aborted,
+        "aborted": None if stopped is None else stopped.reason,
+        "aborted_status": None if stopped is None else stopped.status.value,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
                    "source": s.outcome.source, "status": s.outcome.result.status.value,
                    "objective": s.outcome.result.objective}

@@ -72,11 +72,8 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
                      np.nan if r.mip_gap is None else r.mip_gap, r.objective, r.solve_time, rec.stage_cost, rec.s0))
 
     controller = milp_controller(net, settings.time_limit, settings.mip_gap, threads=1)
-    aborted = ""
-    try:
-        episode(net, controller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, on_step=on_step)
-    except RuntimeError as exc:  # even the fallback LP is infeasible: keep the steps so far, say why
-        aborted = str(exc)
+    ep = episode(net, controller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, on_step=on_step)
+    aborted = "" if ep.stopped is None else str(ep.stopped.reason)  # even the fallback LP is infeasible
     M, K = len(net.lines), settings.horizon - 2
     if not rows:
         return {"seed": np.array(seed), "aborted": np.array(aborted)}

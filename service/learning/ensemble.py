@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from service.errors import EnsembleError
 from service.learning.labels import decode
 from service.learning.manifest import FORMAT, MANIFEST, verify
@@ -35,14 +37,22 @@ class Ensemble:
     def __len__(self) -> int:
         return len(self.models)
 
-    def predict(self, state: MpcState) -> list[Integers]:
-        import torch
-
+    def reduce(self, state: MpcState) -> np.ndarray:
+        """The normalised learning state of ``state`` (paper: the state reduction), ``[features]``."""
         if state.horizon != self.horizon:
             raise EnsembleError(f"state horizon {state.horizon}: the ensemble {self.version} was trained for "
                                 f"horizon {self.horizon}")
-        x = torch.as_tensor(self.normaliser(state_vector(self.network, state, self.state, self.spec)))[None, :]
-        return [decode(self.network, m.predict(x)[0]) for m in self.models]
+        return self.normaliser(state_vector(self.network, state, self.state, self.spec))
+
+    def infer(self, x: np.ndarray) -> list[Integers]:
+        """Every network's integers for the reduced state ``x``, in ensemble order."""
+        import torch
+
+        t = torch.as_tensor(x)[None, :]
+        return [decode(self.network, m.predict(t)[0]) for m in self.models]
+
+    def predict(self, state: MpcState) -> list[Integers]:
+        return self.infer(self.reduce(state))
 
 
 def policy(model_json: dict, weights: Path):

@@ -14,6 +14,7 @@ import numpy as np
 
 from service.control.closed_loop import closed_loop_controller
 from service.control.controller import ControlConfig
+from service.errors import EpisodeError
 from service.learning.ensemble import Ensemble, policy
 from service.learning.manifest import write_models
 from service.learning.parallel import Executor, LocalExecutor
@@ -48,6 +49,8 @@ def closed_loop_job(job: tuple) -> dict:
     costs, learned, total, seconds = [], 0, 0, 0.0
     for seed in seeds:
         ep = episode(net, controller, EpisodeSpec.draw(net, seed), steps, horizon)
+        if ep.stopped is not None:  # a shorter episode would score a lower cost: selection needs whole ones
+            raise EpisodeError(f"{kind} episode {seed} stopped: {ep.stopped.status}: {ep.stopped.reason}")
         costs.append(ep.cost)
         learned += sum(s.outcome.source.startswith("network") for s in ep.steps)
         total += len(ep.steps)

@@ -1,6 +1,7 @@
 """Closed-loop episodes: a plant, a pluggable controller, and the realised cost of every step.
 
-A controller is any callable ``state -> StepOutcome``; the MILP controller lives here, the learned
+A controller is any callable ``state -> StepOutcome`` (a decision, or none with a status and a reason, which
+ends the episode); the MILP controller lives here, the learned
 controller of the learning pipeline plugs in the same way.
 """
 
@@ -16,7 +17,7 @@ import numpy as np
 from service.mpc.cost import nonlinear_cost
 from service.mpc.heuristics import keep_order
 from service.mpc.plant import Plant
-from service.mpc.results import MpcResult
+from service.mpc.results import ControlStatus, MpcResult
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision, MpcState
 from service.network.case import Network
@@ -25,13 +26,27 @@ from service.network.demand import Demand, expected_rates, poisson_scenario
 
 @dataclass(frozen=True)
 class StepOutcome:
-    """A controller's answer: the decision to apply and where it came from."""
+    """A controller's answer: the decision to apply and where it came from, or none and why.
 
-    decision: Decision
-    source: str  # e.g. "milp", "network:3", "fallback:keep_order"
-    result: MpcResult  # the solve that produced the decision (its schedule covers the horizon)
+    ``status`` is ``ok`` exactly when there is a decision; otherwise ``reason`` says why there is none and the
+    episode ends at this step (it is recorded, not raised).
+    """
+
+    decision: Decision | None
+    source: str | None  # e.g. "milp", "network:3", "fallback:keep_order"; None without a decision
+    result: MpcResult | None  # the solve that produced the decision (its schedule covers the horizon)
     time: float  # s of wall time for the whole control call
     cpu: float  # s of CPU time of this process during the call: the paper's measure, robust to other load
+    status: ControlStatus = ControlStatus.OK
+    reason: str | None = None
+
+
+@dataclass(frozen=True)
+class NoSchedule:
+    """What a controller function returns instead of ``(decision, source, result)`` when it finds no schedule."""
+
+    status: ControlStatus
+    reason: str
 
 
 class EpisodeController(Protocol):
@@ -68,23 +83,33 @@ class StepRecord:
 
 @dataclass
 class Episode:
+    """The applied steps of one episode; ``stopped`` is the answer of the step that found no schedule, if any."""
+
     spec: EpisodeSpec
     plant: Plant
     steps: list[StepRecord] = field(default_factory=list)
+    stopped: StepOutcome | None = None
 
     @property
     def cost(self) -> float:
         return float(sum(s.stage_cost for s in self.steps))
 
 
-def timed(control: Callable[[MpcState], tuple[Decision, str, MpcResult]]) -> EpisodeController:
-    """A controller from ``state -> (decision, source, result)``: every controller's wall and CPU time is
-    measured here, the same way, around the whole call."""
+Answer = tuple[Decision, str, MpcResult] | NoSchedule
+
+
+def timed(control: Callable[[MpcState], Answer]) -> EpisodeController:
+    """A controller from ``state -> (decision, source, result)`` (or :class:`NoSchedule`): every controller's wall
+    and CPU time is measured here, the same way, around the whole call."""
 
     def run(state: MpcState) -> StepOutcome:
         t0, c0 = time.perf_counter(), time.process_time()
-        decision, source, result = control(state)
-        return StepOutcome(decision, source, result, time.perf_counter() - t0, time.process_time() - c0)
+        answer = control(state)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if isinstance(answer, NoSchedule):
+            return StepOutcome(None, None, None, wall, cpu, answer.status, answer.reason)
+        decision, source, result = answer
+        return StepOutcome(decision, source, result, wall, cpu)
 
     return run
 
@@ -94,22 +119,22 @@ def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: fl
     """Solve the MILP; if it has no solution, fall back to minimum units in the planned order."""
 
     @timed
-    def control(state: MpcState):
+    def control(state: MpcState) -> Answer:
         res = solve_milp(network, state, time_limit, mip_rel_gap, threads)
+        if res.status.feasible:
+            return res.decision(), "milp", res
+        res = fallback(network, state)
         if not res.status.feasible:
-            res = fallback(network, state)
-            return res.decision(), "fallback:keep_order", res
-        return res.decision(), "milp", res
+            return NoSchedule(ControlStatus.INFEASIBLE, f"no feasible plan at s0={state.s0}: the MILP and the "
+                                                         f"fallback LP are {res.status}")
+        return res.decision(), "fallback:keep_order", res
 
     return control
 
 
 def fallback(network: Network, state: MpcState) -> MpcResult:
-    """Minimum composition in the planned order (MODEL.md F.6 step 2); raises if even that is infeasible."""
-    res = LpSession(network, state).solve(keep_order(network, state.horizon))
-    if not res.status.feasible:
-        raise RuntimeError(f"no feasible plan at s0={state.s0}: the fallback LP is {res.status}")
-    return res
+    """Minimum composition in the planned order (MODEL.md F.6 step 2); its status says whether it is feasible."""
+    return LpSession(network, state).solve(keep_order(network, state.horizon))
 
 
 def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised") -> tuple[Demand, Demand]:
@@ -135,23 +160,23 @@ def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
 
 def episode(network: Network, controller: EpisodeController, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
             forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None) -> Episode:
-    """Run a whole episode and keep the plant (for checks and diagrams)."""
+    """Run a whole episode and keep the plant (for checks and diagrams); a step without a schedule ends it
+    (``Episode.stopped``)."""
     realised, predicted = scenario(network, spec, forecast)
     plant = Plant(network, realised, spec.s0, spec.depot)
     ep = Episode(spec, plant)
-    for rec in _loop(network, plant, controller, steps, horizon, predicted):
+    for step in range(max_steps(network, plant.s0, horizon, steps)):
+        state = plant.state(horizon, predicted)
+        outcome = controller(state)
+        if outcome.decision is None:
+            ep.stopped = outcome
+            break
+        applied = plant.apply(outcome.decision)
+        rec = StepRecord(step, state.s0, state, outcome, applied_cost(network, plant, applied))
         ep.steps.append(rec)
         if on_step:
             on_step(rec)
     return ep
-
-
-def _loop(network, plant, controller, steps, horizon, predicted):
-    for step in range(max_steps(network, plant.s0, horizon, steps)):
-        state = plant.state(horizon, predicted)
-        outcome = controller(state)
-        applied = plant.apply(outcome.decision)
-        yield StepRecord(step, state.s0, state, outcome, applied_cost(network, plant, applied))
 
 
 def applied_cost(network: Network, plant: Plant, applied: list[tuple[int, int, int]]) -> float:

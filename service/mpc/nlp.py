@@ -30,7 +30,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import casadi
 import numpy as np
 
-from service.mpc.episode import EpisodeController, timed
+from service.mpc.episode import Answer, EpisodeController, NoSchedule, timed
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
 from service.mpc.results import MpcResult, SolveStatus
@@ -205,8 +205,10 @@ def nlp_controller(network: Network, inner: EpisodeController, time_limit: float
     """
 
     @timed
-    def control(state: MpcState):
+    def control(state: MpcState) -> Answer:
         out = inner(state)
+        if out.decision is None or out.result is None or out.result.integers is None:
+            return NoSchedule(out.status, out.reason or "the inner controller found no schedule")
         res = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time)
         if res.status.feasible:
             return res.decision(), f"{out.source}+nlp", res

@@ -1,4 +1,5 @@
-"""Solver outcomes as data: a status enum, and the schedule and passenger flows of a solved window."""
+"""Outcomes as data: a solve's status, a control call's status, and the schedule and passenger flows of a solved
+window."""
 
 from __future__ import annotations
 
@@ -23,6 +24,15 @@ class SolveStatus(StrEnum):
     @property
     def feasible(self) -> bool:
         return self in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT)
+
+
+class ControlStatus(StrEnum):
+    """What one control call produced (the served controller's and every closed-loop controller's answer).
+    Only ``ok`` carries a schedule."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"  # every rung solved to infeasibility: no schedule satisfies the constraints
+    BUDGET_EXHAUSTED = "budget_exhausted"  # the time budget ran out before any rung found a schedule
 
 
 @dataclass(frozen=True)

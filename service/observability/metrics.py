@@ -12,7 +12,7 @@ from prometheus_client.exposition import CONTENT_TYPE_LATEST
 REGISTRY = CollectorRegistry(auto_describe=True)
 
 OUTCOMES = ("ok", "infeasible", "invalid", "unauthorized", "conflict", "overloaded", "too_large", "error")
-STAGES = ("reduce", "infer", "solve", "persist", "total")
+STAGES = ("convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total")
 STAGE_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 240.0)
 
 requests_total = Counter("resched_requests", "POST /reschedule requests by outcome", ["outcome"], registry=REGISTRY)

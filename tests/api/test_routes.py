@@ -26,7 +26,7 @@ def test_reschedule_answers_a_plant_state(client, tiny):
     b = r.json()
     assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
     assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
-    assert set(b["timings"]) == {"reduce", "infer", "solve", "persist", "total"}
+    assert set(b["timings"]) == {"convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
     P = tiny.lines[0].platforms
     line = b["schedule"]["lines"][0]
     assert np.shape(line["departure"]) == (P, HORIZON) and np.shape(line["departure_iso"]) == (P, HORIZON)

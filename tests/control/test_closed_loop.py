@@ -11,3 +11,12 @@ def test_closed_loop_with_the_fallback_ladder(tiny):
     assert len(ep.steps) == 4
     assert {s.outcome.source for s in ep.steps} <= {"fallback:shift", "fallback:keep_order", "fallback:milp"}
     assert check_plant(tiny, ep.plant) == []
+
+
+def test_no_schedule_is_an_outcome_with_status_and_reason(tiny, infeasible_state):
+    from service.control.closed_loop import closed_loop_controller
+    from service.mpc.results import ControlStatus
+
+    out = closed_loop_controller(tiny, EmptyEnsemble())(infeasible_state)
+    assert out.decision is None and out.result is None and out.source is None
+    assert out.status == ControlStatus.INFEASIBLE and "no schedule" in out.reason and out.time > 0

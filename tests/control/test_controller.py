@@ -28,7 +28,7 @@ def test_first_feasible_member_wins(tiny, plant_state):
     assert [a.source for a in res.attempts] == ["network:0", "network:1"]
     assert res.attempts[0].status == "infeasible" and res.attempts[1].status == "optimal"
     assert res.model_version == "test-fixed"
-    assert set(res.timings) == {"reduce", "infer", "solve"}
+    assert set(res.timings) == {"validate", "assemble", "reduce", "infer", "solve"}
     cold = solve_lp(tiny, plant_state, keep_order(tiny, HORIZON, 2))
     assert res.objective == pytest.approx(cold.objective, rel=1e-7)
 

@@ -33,7 +33,7 @@ HISTOGRAM_SUFFIXES = ("_bucket", "_sum", "_count")
 EXPOSED = COUNTERS | GAUGES | {h + s for h in HISTOGRAMS for s in HISTOGRAM_SUFFIXES}
 
 OUTCOMES = {"ok", "infeasible", "invalid", "unauthorized", "conflict", "overloaded", "too_large", "error"}
-STAGES = {"reduce", "infer", "solve", "persist", "total"}
+STAGES = {"convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
 SOURCE = re.compile(r"^(network:\d+|fallback:(shift|keep_order|milp))$")
 CONTROL_STEP_S = 240
 

@@ -10,7 +10,8 @@ from service.evaluation.methods import MINLP_HOPELESS, NO_CASADI, Method
 from service.evaluation.report import write_report
 from service.evaluation.run import evaluate
 from service.mpc.checker import check_plant, planned
-from service.mpc.episode import EpisodeSpec, episode, milp_controller
+from service.mpc.episode import EpisodeSpec, StepOutcome, episode, milp_controller
+from service.mpc.results import ControlStatus
 
 
 def recompute_cost(network, plant) -> float:
@@ -116,7 +117,7 @@ def test_an_episode_without_a_schedule_is_kept_and_reported(tiny, tmp_path, monk
         def control(state):
             calls.append(state.s0)
             if self.key == "III" and len(calls) == 3:
-                raise RuntimeError(f"no schedule at s0={state.s0}: infeasible")
+                return StepOutcome(None, None, None, 0.0, 0.0, ControlStatus.INFEASIBLE, f"no schedule at s0={state.s0}")
             return inner(state)
 
         return control
