@@ -1,4 +1,4 @@
-"""Integer plans for the fallback ladder that need no network (MODEL.md F.6 "Heuristics").
+"""Integer plans for the fallback ladder that need no network (docs/model.md (39), (40)).
 
 Pure functions of arrays. Free-service axis ``f = k - 2`` (``K = horizon - 2`` services); order candidates
 ``c`` earliest run first, so candidate 0 is the run ``return_lag[0]`` services earlier.
@@ -14,12 +14,12 @@ from service.network.case import Network
 
 
 def initial_plan(network: Network, horizon: int) -> Integers:
-    """The "previous plan" before any step: baseline composition in the planned order (MODEL.md F.6)."""
+    """The "previous plan" before any step: baseline composition in the planned order (docs/model.md (39))."""
     return keep_order(network, horizon, network.operations.baseline_units)
 
 
 def shifted_plan(network: Network, previous: Integers, horizon: int) -> Integers:
-    """Last step's integers shifted by one service (MODEL.md F.6 step 1).
+    """Last step's integers shifted by one service (docs/model.md (40)).
 
     The new last service copies the order bits of the previous last service, and its composition from the
     service ``lag = return_lag[0]`` earlier (one more if that service's second order bit is set): the run whose

@@ -1,4 +1,4 @@
-"""The methods of the paper's Table 2 (MODEL.md G.2) as closed-loop controllers, built inside a worker.
+"""The methods of the paper's Table 2 (docs/model.md section 10) as closed-loop controllers, built inside a worker.
 
 A method is plain data (picklable) so the evaluation can ship it to a process pool or Ray; ``controller``
 builds the real controller where it runs. A method that cannot run here says why in ``unavailable``.
@@ -16,7 +16,7 @@ from pathlib import Path
 from service.mpc.episode import EpisodeController, milp_controller
 from service.network.case import Network
 
-PAPER = {  # MODEL.md G.2: gap mean, max, std (%), CPU mean, max, std (s)
+PAPER = {  # docs/model.md section 10: gap mean, max, std (%), CPU mean, max, std (s)
     "I": (0.00, 0.00, 0.00, 196.00, 600.40, 272.50),
     "II": (0.00, 3.07, 0.24, 26.99, 240.1, 39.01),
     "III": (0.30, 1.47, 0.35, 4.00, 115.3, 10.13),

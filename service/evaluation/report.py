@@ -119,7 +119,7 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
     lines = [f"# Closed-loop evaluation ({scale.get('case')})", "",
              "Scale: " + ", ".join(f"{k} {v}" for k, v in scale.items()), "",
              "Gap: per step, against (I), on the realised nonlinear index. Time: CPU time of the control call per "
-             "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: MODEL.md G.2 (4745 samples, Gurobi, Xeon).", "",
+             "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: its Table 2 (4745 samples, Gurobi, Xeon; docs/model.md section 10).", "",
              table(stats, methods), "", "Decision sources (share of steps):", ""]
     for k, s in stats.items():
         lines.append(f"- {k}: " + ", ".join(f"{src} {100 * v:.1f} %" for src, v in s["sources"].items()))

@@ -1,4 +1,4 @@
-"""Integer decisions as classes: per line and free service, one of ``(C + 1) * U`` classes (MODEL.md D).
+"""Integer decisions as classes: per line and free service, one of ``(C + 1) * U`` classes (docs/model.md (37)).
 
 A valid order row over ``C`` return candidates is non-increasing, so it is ``i`` ones then zeros
 (pattern ``i = 0..C``); with ``U = units_max - units_min + 1`` compositions the class is
@@ -102,7 +102,7 @@ class JointMap:
     """The paper's joint encoding: one class per combination of line classes seen more than ``threshold`` times.
 
     ``actions[a]`` is the per-line class tuple of joint class ``a``. A record whose label uses a dropped
-    combination at any step is dropped from training (MODEL.md F.3).
+    combination at any step is dropped from training (docs/model.md (37)).
     """
 
     actions: tuple[tuple[int, ...], ...]

@@ -1,4 +1,4 @@
-"""The policy network (MODEL.md F.2): Linear -> dropout -> LSTM over the horizon -> dropout -> Linear.
+"""The policy network (docs/model.md (38)): Linear -> dropout -> LSTM over the horizon -> dropout -> Linear.
 
 The state goes in at the first of the ``K`` free-service steps, zeros at the others; every step has one
 head per line (factorised: ``sum_m |classes_m|`` logits instead of a joint ``prod_m`` softmax). The paper's

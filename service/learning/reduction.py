@@ -1,4 +1,4 @@
-"""Learning states: the full state of MODEL.md C.6 and the reduced state of the paper, as flat vectors.
+"""Learning states: the full state (docs/model.md (34)) and the reduced state (35), as flat vectors.
 
 Both are pure functions of an :class:`MpcState`; :class:`Normaliser` maps them to [-1, 1] with bounds fitted
 on the training split and stored with the model.

@@ -1,4 +1,4 @@
-"""Stage costs (MODEL.md B.6): the nonlinear index used for every evaluation, and its linear surrogate.
+"""Stage costs (docs/model.md (27), (28)): the nonlinear index used for every evaluation, and its linear surrogate.
 
 Arrays share one shape (any, e.g. ``[P, N]`` of a window or ``[P]`` of one applied service per platform);
 ``energy`` broadcasts along platforms.

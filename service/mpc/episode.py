@@ -65,7 +65,7 @@ class EpisodeSpec:
 
     @classmethod
     def draw(cls, network: Network, seed: int) -> EpisodeSpec:
-        """Random start in the case's start range and depot stocks in each line's range (MODEL.md C.5)."""
+        """Random start in the case's start range and depot stocks in each line's range (docs/model.md (33))."""
         rng = np.random.default_rng([seed, 0x5EED])
         lo, hi = network.episodes["start_range"]
         depot = tuple(int(rng.integers(ln.initial_stock[0], ln.initial_stock[1] + 1)) for ln in network.lines)
@@ -78,7 +78,7 @@ class StepRecord:
     s0: int
     state: MpcState
     outcome: StepOutcome
-    stage_cost: float  # nonlinear cost of the applied services (MODEL.md B.6)
+    stage_cost: float  # nonlinear cost of the applied services (docs/model.md (28))
 
 
 @dataclass
@@ -133,7 +133,7 @@ def milp_controller(network: Network, time_limit: float = 240.0, mip_rel_gap: fl
 
 
 def fallback(network: Network, state: MpcState) -> MpcResult:
-    """Minimum composition in the planned order (MODEL.md F.6 step 2); its status says whether it is feasible."""
+    """Minimum composition in the planned order (docs/model.md (39)); its status says whether it is feasible."""
     return LpSession(network, state).solve(keep_order(network, state.horizon))
 
 
@@ -153,7 +153,7 @@ def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised") ->
 
 
 def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
-    """Steps an episode may run before its window runs into the end of the day (MODEL.md C.5)."""
+    """Steps an episode may run before its window runs into the end of the day (docs/model.md (33))."""
     last = network.timetable.services - network.episodes["end_margin"] - horizon
     return max(0, min(steps, last - s0 + 1))
 

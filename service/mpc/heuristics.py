@@ -1,4 +1,4 @@
-"""Integer plans that need no optimisation: the planned train order with a fixed composition (MODEL.md F.6)."""
+"""Integer plans that need no optimisation: the planned train order with a fixed composition (docs/model.md (39))."""
 
 from __future__ import annotations
 

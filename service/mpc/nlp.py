@@ -1,7 +1,7 @@
-"""The fixed-integer NLP (MODEL.md B.7): the nonlinear index of B.6 under the LP's own constraints, by Ipopt.
+"""The fixed-integer NLP (docs/model.md (41)): the nonlinear index (28) under the LP's own constraints, by Ipopt.
 
 Why: the LP prices every delay at its bound Δ (the linear index), so it pushes departures towards the latest
-allowed time (MODEL.md I.3); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
+allowed time (docs/model.md (27)); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
 re-optimise the continuous variables on the index the evaluation measures. The rows and bounds are exactly the
 LP's (:func:`service.mpc.problem.build_problem`) with the integer columns fixed by bounds, so the LP solution with
 the same integers is a feasible start point, and Ipopt starts there.
@@ -45,7 +45,7 @@ IPOPT = {
     # tolerance. Keep them exact.
     "ipopt.bound_relax_factor": 0.0,
     "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes",
-    # Early termination, the paper's rule in Ipopt's terms (MODEL.md C.3: stop once the objective stops
+    # Early termination, the paper's rule in Ipopt's terms (docs/model.md (41): stop once the objective stops
     # improving): on some Beijing states the multipliers grow without limit (dual infeasibility 1e11-1e14 once
     # the barrier is small), no dual tolerance is ever met, and Ipopt crawls for hundreds of iterations
     # (361-637 measured) for < 0.01 % of the objective. So "acceptable" = feasible, complementarity <= 1e-2 and a relative
@@ -86,7 +86,7 @@ class Quadratic:
 
 
 def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
-    """The index of MODEL.md B.6 (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
+    """The index of docs/model.md (28) (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
     w, T = network.cost, network.timetable.interval
     rows, cols, vals = [], [], []
     c = np.zeros(len(problem.cost))

@@ -2,7 +2,7 @@
 
 The plant keeps the realised day per line, arrays ``[P, J]`` over platform ``p`` and global service ``j``
 (NaN where a service is not yet realised). Each step applies local service 2 on every platform
-(MODEL.md C.4): the decided times and composition, boarding ``min(C, n_before)``, transfers from the
+(docs/model.md (31)): the decided times and composition, boarding ``min(C, n_before)``, transfers from the
 realised arrivals, the depot ledger, then shifts every window by one service.
 """
 

@@ -1,15 +1,15 @@
-"""The MPC problem of one state as arrays: cost, bounds and a sparse CSC matrix (MODEL.md B, D).
+"""The MPC problem of one state as arrays: cost, bounds and a sparse CSC matrix (docs/model.md (9)-(26)).
 
 Pure numpy: no solver here. Every constraint family is one vectorised block over ``(platform, service)``
 index arrays. Times are re-referenced to ``t_ref`` (platform 0's scheduled departure of local service 0),
-so the per-row big-M constants stay a few hundred seconds (MODEL.md H.5).
+so the per-row big-M constants stay a few hundred seconds (docs/model.md (8), (23)).
 
 Columns per line, each block ``[P, N]`` over platform ``p`` and local service ``k``: ``d`` departure,
 ``a`` arrival, ``r`` running time, ``n`` waiting at the scheduled time, ``nb`` waiting just before the
 departure, ``dep`` boarded, ``arr`` arriving on board, ``tr`` transferring in. Integers per line and free
 service ``f = k - 2``: ``units[f]`` (origin composition) and ``order[f, c]`` (return of candidate ``c``);
 ``z[f, c]`` linearises ``order * units`` where the returning run's composition is itself a decision.
-History services ``k = 0, 1`` are columns fixed to their measured values (MODEL.md I.1).
+History services ``k = 0, 1`` are columns fixed to their measured values (docs/model.md (9)).
 """
 
 from __future__ import annotations

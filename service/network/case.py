@@ -60,7 +60,7 @@ class TransferLink:
     """Transfer into ``(line, platform)`` from arrivals on board at ``(src_line, src_platform)``.
 
     ``lag`` maps a receiving global service ``j`` to the source service ``j + lag`` whose successor is
-    scheduled to depart the source platform in ``(d_pre_p(j-1), d_pre_p(j)]`` (MODEL.md B.3.7).
+    scheduled to depart the source platform in ``(d_pre_p(j-1), d_pre_p(j)]`` (docs/model.md (7)).
     """
 
     line: int

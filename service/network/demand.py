@@ -75,7 +75,7 @@ def _read_flows(network: Network, line: int, path: Path | None) -> np.ndarray:
 
 
 def expected_rates(network: Network, files: dict[str, Path] | None = None) -> Demand:
-    """Expected rates: the mean of the sectional flow rate over each service interval (MODEL.md E.5)."""
+    """Expected rates: the mean of the sectional flow rate over each service interval (docs/model.md (32))."""
     out = []
     slot = network.demand["slot_seconds"]
     J = network.timetable.services

@@ -64,7 +64,7 @@ def _pair(d: dict, key: str, where: str, kind=(int, float), check=None, desc: st
 
 
 def _energy(length: np.ndarray, v: float, e: dict) -> np.ndarray:
-    """Energy per unit on a section of ``length`` at cruise speed ``v`` (MODEL.md E.3)."""
+    """Energy per unit on a section of ``length`` at cruise speed ``v`` (docs/model.md (5))."""
     a, c1, c2, c3, g = e["acceleration"], e["c1"], e["c2"], e["c3"], e["gradient"]
     ta = v / a
     e_acc = 0.5 * (a * a + c1 * a + g * a) * ta**2 + c2 * a * a * ta**3 / 3 + c3 * a**3 * ta**4 / 4
@@ -106,7 +106,7 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         ),
         t_roll=float(_get(op_raw, "t_roll", "operations", check=nonneg, desc=">= 0")),
         transfer_ratio=float(_get(op_raw, "transfer_ratio", "operations", check=lambda v: 0 <= v <= 1, desc="in [0, 1]")),
-        history=int(_get(op_raw, "history_services", "operations", int, lambda v: v == 2, "2 (MODEL.md A.3)")),
+        history=int(_get(op_raw, "history_services", "operations", int, lambda v: v == 2, "2 (docs/model.md (2))")),
     )
     if ops.dwell_min + ops.headway_min > tt.interval or tt.planned_dwell < ops.dwell_min:
         raise CaseError(
@@ -193,7 +193,7 @@ def _build_line(i: int, lr: Any, ops: Operations, tt: Timetable, energy: dict) -
                         "a section plus dwell longer than history_services intervals is not supported")
     has_demand = np.ones(P, dtype=bool)
     has_demand[[S - 1, P - 1]] = False
-    # Depot-return candidates (MODEL.md D, presolve 1): run j' = j - lag returned before run j leaves platform 0
+    # Depot-return candidates (docs/model.md (6)): run j' = j - lag returned before run j leaves platform 0
     # is undecided by the timetable windows iff d0(j) < dP(j'+1) + t_roll and d0(j+1) > dP(j') + t_roll.
     # With lag L = j - j': free iff T(L-1) < loop + t_roll < T(L+1); certainly back iff T(L-1) >= loop + t_roll.
     x = (offset[P - 1] + ops.t_roll) / tt.interval
