@@ -56,7 +56,7 @@ class Settings(BaseSettings):
     shadow_mip_gap: float = Field(1e-3, gt=0, lt=1, description="mip_rel_gap of a shadow MILP")
 
     @model_validator(mode="after")
-    def _budgets(self) -> "Settings":
+    def _budgets(self) -> Settings:
         if self.milp_fallback_s > self.budget_s:
             raise ValueError(f"RESCHED_MILP_FALLBACK_S = {self.milp_fallback_s} exceeds RESCHED_BUDGET_S = {self.budget_s}")
         return self

@@ -55,5 +55,5 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
             app.openapi_schema = schema
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the schema
     return app

@@ -74,11 +74,11 @@ def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: D
         errors += [_entry(Violation("lines", c, (), f"line {c!r} missing; the network has {codes}"), None)
                    for c in codes if c not in given]
     for ln in network.lines:
-        ls = req.lines[given[ln.code]] if ln.code in given else None
-        if ls is not None and ls.rates is not None and len({len(r) for r in ls.rates}) > 1:
-            bad = next(p for p, r in enumerate(ls.rates) if len(r) != len(ls.rates[0]))
-            errors.append(_entry(Violation("rates", ln.code, (bad,), f"row {bad} has {len(ls.rates[bad])} values, "
-                                           f"row 0 has {len(ls.rates[0])} (expected [{ln.platforms}, {N + 1}])"),
+        rows = req.lines[given[ln.code]].rates if ln.code in given else None
+        if rows is not None and len({len(r) for r in rows}) > 1:
+            bad = next(p for p, r in enumerate(rows) if len(r) != len(rows[0]))
+            errors.append(_entry(Violation("rates", ln.code, (bad,), f"row {bad} has {len(rows[bad])} values, "
+                                           f"row 0 has {len(rows[0])} (expected [{ln.platforms}, {N + 1}])"),
                                  given[ln.code]))
     if errors:
         raise _problem(errors)
@@ -194,7 +194,7 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
         "timings": {k: None if v is None else round(float(v), 6) for k, v in timings.items()},
         "decision": None, "schedule": None, "replayed": False,
     }
-    if cr.result is None or cr.result.lines is None:
+    if cr.result is None or cr.result.lines is None or cr.result.integers is None:
         return body
     dec = cr.decision()
     body["decision"] = {"lines": [

@@ -17,7 +17,7 @@ from datetime import datetime
 from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
 from service.api.schemas import RescheduleRequest
-from service.control.controller import ControlResult, ControlStatus, Controller
+from service.control.controller import Controller, ControlResult, ControlStatus
 from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
 from service.network.case import Network
@@ -98,8 +98,8 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[
     timings["persist"] = time.perf_counter() - t_p
     timings["total"] = time.perf_counter() - t0
     if stored.conflict:
-        raise _conflict(req.request_id)
-    if stored.decision_id != schedule_id:  # a concurrent duplicate was stored first: answer with it
+        raise _conflict(str(req.request_id))  # only a request id can conflict
+    if stored.decision_id != schedule_id and stored.response is not None:  # a concurrent duplicate was first
         metrics.requests_total.labels("ok" if stored.response.get("status") == "ok" else "infeasible").inc()
         return _replay(stored.response), None
     _observe(cr, timings)

@@ -11,8 +11,8 @@ from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
-from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.codec import network_body
+from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.problems import MEDIA_TYPE, ProblemError
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime

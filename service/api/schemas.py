@@ -24,8 +24,11 @@ Rate = Annotated[float, Field(ge=0, le=MAX_RATE, allow_inf_nan=False)]
 Units = Annotated[int, Field(ge=0, le=64)]
 
 
-def _pair(t):
-    return Annotated[list[t], Field(min_length=2, max_length=2)]
+# One value per history service (h = 0, 1). Aliases, not a function: a type checker reads them.
+TimePair = Annotated[list[Time], Field(min_length=2, max_length=2)]
+DurationPair = Annotated[list[Duration], Field(min_length=2, max_length=2)]
+PaxPair = Annotated[list[Pax], Field(min_length=2, max_length=2)]
+UnitsPair = Annotated[list[Units], Field(min_length=2, max_length=2)]
 
 
 class LineStateIn(BaseModel):
@@ -34,22 +37,22 @@ class LineStateIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     line: str = Field(description="line code as in GET /network (e.g. LC, L13, L8)", max_length=32)
-    departure: list[_pair(Time)] = Field(
+    departure: list[TimePair] = Field(
         description="realised departures of the two history services (s from the time origin); axes [P, 2]: "
                     "platform p, history service h = 0 (older), 1 (latest); increasing along h")
-    arrival: list[_pair(Time)] = Field(
+    arrival: list[TimePair] = Field(
         description="realised arrivals of the history services (s); axes [P, 2]; arrival <= departure")
-    running: list[_pair(Duration)] = Field(
+    running: list[DurationPair] = Field(
         description="running time from platform p to p+1 of the history services (s; 0 at p = P-1); axes [P, 2]")
-    units: list[_pair(Units)] = Field(
+    units: list[UnitsPair] = Field(
         description="composition of the history services (units per train); axes [P, 2]; "
                     "within the case's units range except at p = P-1")
-    boarded: list[_pair(Pax)] = Field(description="passengers boarded at departure (pax); axes [P, 2]")
-    arrived: list[_pair(Pax)] = Field(description="passengers on board arriving from p-1 (pax); axes [P, 2]")
-    transferred: list[_pair(Pax)] = Field(description="passengers transferring in from other lines (pax); axes [P, 2]")
+    boarded: list[PaxPair] = Field(description="passengers boarded at departure (pax); axes [P, 2]")
+    arrived: list[PaxPair] = Field(description="passengers on board arriving from p-1 (pax); axes [P, 2]")
+    transferred: list[PaxPair] = Field(description="passengers transferring in from other lines (pax); axes [P, 2]")
     waiting: list[Pax] = Field(
         description="passengers waiting at the scheduled departure of local service 0 (pax); axes [P]")
-    planned_arrival: list[_pair(Time)] = Field(
+    planned_arrival: list[TimePair] = Field(
         description="planned arrivals of local services N and N+1 (s), the terminal coupling; axes [P, 2]; increasing")
     depot: int = Field(ge=0, le=10_000,
                        description="units available to the window: in the depot or due back from window runs (units)")

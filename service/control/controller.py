@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable
 
-from service.control.predictor import Predictor, StagedPredictor
 from service.control.fallback import initial_plan, shifted_plan
+from service.control.predictor import Predictor, StagedPredictor
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
@@ -248,7 +248,7 @@ class Controller:
             except Exception:  # noqa: BLE001
                 basis = None
         with self._lock:
-            if plan:
+            if plan and res.integers is not None:
                 self._previous[state.horizon] = (state.s0, res.integers)
             if basis is not None:
                 self._basis[state.horizon] = basis

@@ -24,7 +24,7 @@ from service.mpc.state import MpcState
 from service.network.case import Network
 
 log = logging.getLogger("resched")
-MANIFEST = "manifest.json"
+MANIFEST = "manifest.json"  # learning.manifest.MANIFEST, named here so a lean install (no learning package) starts
 
 
 class ModelState(StrEnum):

@@ -62,7 +62,7 @@ class Method:
             from service.learning.ensemble import load_ensemble
 
             config = ControlConfig(budget_s=self.time_limit, milp_s=self.time_limit, top_k=max(1, self.top_k))
-            learned = closed_loop_controller(network, load_ensemble(Path(self.models), network), config)
+            learned = closed_loop_controller(network, load_ensemble(Path(str(self.models)), network), config)
             if self.kind == "learned":
                 return learned
             from service.mpc.nlp import nlp_controller

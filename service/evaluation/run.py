@@ -36,8 +36,8 @@ def episode_job(job: tuple) -> dict:
         "aborted": None if stopped is None else stopped.reason,
         "aborted_status": None if stopped is None else stopped.status.value,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
-                   "source": s.outcome.source, "status": s.outcome.result.status.value,
-                   "objective": s.outcome.result.objective}
+                   "source": s.outcome.source, "status": s.result.status.value,
+                   "objective": s.result.objective}
                   for s in records],
     }
 

@@ -15,6 +15,7 @@ from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
+from service.mpc.state import MpcState
 from service.network.case import Network, restrict
 
 
@@ -36,9 +37,9 @@ class ScalingRow:
     states: int
 
 
-def states_for(network: Network, horizon: int, count: int, seed: int):
+def states_for(network: Network, horizon: int, count: int, seed: int) -> list[MpcState]:
     """``count`` start states (timetable history) drawn as episodes are, kept inside the day for ``horizon``."""
-    out = []
+    out: list[MpcState] = []
     last = network.timetable.services - network.episodes["end_margin"] - horizon
     s = seed
     while len(out) < count:
@@ -52,8 +53,8 @@ def states_for(network: Network, horizon: int, count: int, seed: int):
 
 
 def measure(network: Network, horizon: int, count: int, time_limit: float, seed: int = 0) -> ScalingRow:
-    times = {k: [] for k in ("assembly", "m3", "m4", "cold", "warm")}
-    size = None
+    times: dict[str, list[float]] = {k: [] for k in ("assembly", "m3", "m4", "cold", "warm")}
+    size = (0, 0, 0, 0)
     for state in states_for(network, horizon, count, seed):
         t0 = time.perf_counter()
         problem = build_problem(network, state)
@@ -62,7 +63,7 @@ def measure(network: Network, horizon: int, count: int, time_limit: float, seed:
         m4 = HighsModel(problem).solve_milp(time_limit, 1e-4)
         times["m3"].append(m3.solve_time)
         times["m4"].append(m4.solve_time)
-        if m3.status.feasible:
+        if m3.status.feasible and m3.integers is not None:
             times["cold"].append(HighsModel(problem).solve_fixed(m3.integers).solve_time)
             warm = HighsModel(problem)
             warm.solve_fixed(keep_order(network, horizon, 2))

@@ -22,6 +22,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
     rows = []
 
     def on_step(rec):
-        r = rec.outcome.result
+        r = rec.result
         ok = rec.outcome.source == "milp" and r.status == SolveStatus.OPTIMAL
         labels = encode(net, r.integers) if ok else None
         rows.append((state_vector(net, rec.state, "full"), state_vector(net, rec.state, "reduced", settings.reduction),
@@ -115,7 +116,7 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
     settings.reduction.check(settings.horizon)
     out.mkdir(parents=True, exist_ok=True)
     path = out / MANIFEST
-    manifest = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
+    manifest: dict[str, Any] = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
                 "shards": {}}
     if path.exists():
         old = json.loads(path.read_text())
@@ -149,7 +150,7 @@ def totals(manifest: dict) -> dict:
     return {"episodes": len(manifest["shards"])} | t
 
 
-def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, np.ndarray]:
+def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, Any]:
     """The labelled records of one or more datasets: ``x [R, D]``, ``y [R, M, K]``, ``episode [R]`` (seed), ``s0 [R]``.
 
     Datasets may differ in how they were solved (e.g. the MILP time limit: only optimal solves are labelled
@@ -167,7 +168,9 @@ def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> d
                 if "labelled" not in z:
                     continue
                 keep = z["labelled"]
-                xs.append(z[kind][keep]), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                xs.append(z[kind][keep])
+                ys.append(z["labels"][keep])
+                s0s.append(z["s0"][keep])
                 eps.append(np.full(int(keep.sum()), int(z["seed"])))
     if not xs:
         raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records")

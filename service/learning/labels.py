@@ -73,8 +73,8 @@ def decode(network: Network, classes: np.ndarray) -> Integers:
 def _fifo(lags: tuple[int, ...], o: np.ndarray) -> np.ndarray:
     """Smallest rows above ``o`` that keep each row non-increasing and each returning run returned later on."""
     o = o.copy()
-    lags = list(lags)
-    pairs = [(c, lags.index(lag - 1)) for c, lag in enumerate(lags) if lag - 1 in lags]
+    lag_list = list(lags)
+    pairs = [(c, lag_list.index(lag - 1)) for c, lag in enumerate(lag_list) if lag - 1 in lag_list]
     for f in range(1, len(o)):
         for c, c2 in pairs:
             o[f, c] = max(o[f, c], o[f - 1, c2])
@@ -108,7 +108,7 @@ class JointMap:
     actions: tuple[tuple[int, ...], ...]
 
     @classmethod
-    def fit(cls, labels: np.ndarray, threshold: int) -> "JointMap":
+    def fit(cls, labels: np.ndarray, threshold: int) -> JointMap:
         """From labels ``[R, M, K]``: combinations occurring more than ``threshold`` times at some step."""
         keep = set()
         for k in range(labels.shape[2]):

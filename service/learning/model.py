@@ -31,7 +31,7 @@ class ModelConfig:
                                "joint": None if self.joint is None else [list(a) for a in self.joint]}
 
     @classmethod
-    def from_json(cls, d: dict) -> "ModelConfig":
+    def from_json(cls, d: dict) -> ModelConfig:
         joint = None if d.get("joint") is None else tuple(tuple(a) for a in d["joint"])
         return cls(**(d | {"classes": tuple(d["classes"]), "joint": joint}))
 
@@ -48,6 +48,7 @@ class Policy(nn.Module):
         self.drop = nn.Dropout(config.dropout)
         self.out = nn.Linear(H, sum(config.classes))
         # seen[k, c]: class c (of its line's head) occurs at step k in the training labels.
+        self.seen: torch.Tensor  # declared for the type checker; register_buffer sets it
         self.register_buffer("seen", torch.ones(config.steps, sum(config.classes), dtype=torch.bool))
 
     def set_seen(self, labels: np.ndarray) -> None:

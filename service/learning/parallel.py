@@ -12,8 +12,9 @@ parallelism is across jobs, and nested thread pools only oversubscribe the cores
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Any, Callable, Iterable, Iterator, Protocol
+from typing import Any, Protocol
 
 BACKENDS = ("local", "ray")
 

@@ -86,12 +86,12 @@ def state_vector(network: Network, state: MpcState, kind: Kind = "reduced",
         spec.check(N)
         n, h = spec.segments, spec.segment_length
         seg = rates[:, : n * h].reshape(-1, n, h).mean(axis=2)
-        units = []
+        per_line = []
         for ln, ls, q in zip(network.lines, state.lines, P1):
             col, const = compositions(ln, np.asarray(ls.units), N)
             nxt = np.where(col[:, HISTORY] < 0, const[:, HISTORY], 0)
-            units.append(np.column_stack([ls.units[:q], nxt[:q]]))
-        parts = [waiting, depot, [float(state.s0)], seg.ravel(), np.concatenate(units).ravel()]
+            per_line.append(np.column_stack([ls.units[:q], nxt[:q]]))
+        parts = [waiting, depot, np.array([float(state.s0)]), seg.ravel(), np.concatenate(per_line).ravel()]
     else:
         raise ValueError(f"kind: bad value {kind!r} (expected 'full' or 'reduced')")
     return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts]).astype(np.float32)
@@ -105,7 +105,7 @@ class Normaliser:
     hi: np.ndarray
 
     @classmethod
-    def fit(cls, x: np.ndarray) -> "Normaliser":
+    def fit(cls, x: np.ndarray) -> Normaliser:
         return cls(x.min(axis=0).astype(np.float32), x.max(axis=0).astype(np.float32))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -117,5 +117,5 @@ class Normaliser:
         return {"lo": self.lo.tolist(), "hi": self.hi.tolist()}
 
     @classmethod
-    def from_json(cls, d: dict) -> "Normaliser":
+    def from_json(cls, d: dict) -> Normaliser:
         return cls(np.asarray(d["lo"], dtype=np.float32), np.asarray(d["hi"], dtype=np.float32))

@@ -52,7 +52,7 @@ def closed_loop_job(job: tuple) -> dict:
         if ep.stopped is not None:  # a shorter episode would score a lower cost: selection needs whole ones
             raise EpisodeError(f"{kind} episode {seed} stopped: {ep.stopped.status}: {ep.stopped.reason}")
         costs.append(ep.cost)
-        learned += sum(s.outcome.source.startswith("network") for s in ep.steps)
+        learned += sum((s.outcome.source or "").startswith("network") for s in ep.steps)
         total += len(ep.steps)
         seconds += sum(s.outcome.time for s in ep.steps)
     return {"costs": costs, "steps": total, "feasible_before_fallback": learned / max(total, 1),

@@ -21,7 +21,7 @@ import yaml
 from service.learning.dataset import dataset_hash, load_records
 from service.learning.labels import JointMap, class_maps
 from service.learning.parallel import Executor, LocalExecutor
-from service.learning.reduction import Normaliser, ReductionSpec, dimension
+from service.learning.reduction import Kind, Normaliser, ReductionSpec, dimension
 from service.network.loader import load_case
 
 GRIDS = Path(__file__).parent / "grids"
@@ -77,7 +77,7 @@ def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED
     return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
 
 
-def prepare(data: Path | Sequence[Path], out: Path, state: str = "reduced") -> dict:
+def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced") -> dict:
     """Split, fit the normaliser on the training split and write the shared inputs of all runs.
 
     ``data`` is one dataset directory or several (see :func:`load_records`).
@@ -165,9 +165,9 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
             pred = torch.stack([h.argmax(-1) for h in model.split(logits)], dim=1)
             return float(loss_fn(model, logits, y[idx], cfg.loss)), float((pred == y[idx]).float().mean())
 
-    curves = {"train_loss": [], "val_loss": [], "val_accuracy": [], "lr": []}
+    curves: dict[str, list[float]] = {"train_loss": [], "val_loss": [], "val_accuracy": [], "lr": []}
     best, best_state, stale, t0, samples = np.inf, None, 0, time.perf_counter(), 0
-    for epoch in range(cfg.epochs):
+    for _epoch in range(cfg.epochs):
         model.train()
         total, n = 0.0, 0
         for b in tr[torch.randperm(len(tr), generator=gen)].split(cfg.batch_size):
@@ -178,8 +178,9 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
             total, n = total + loss.item() * len(b), n + len(b)
         samples += n
         vl, vacc = evaluate(va if len(va) else tr)
-        curves["train_loss"].append(total / max(n, 1)), curves["val_loss"].append(vl)
-        curves["val_accuracy"].append(vacc), curves["lr"].append(opt.param_groups[0]["lr"])
+        for key, value in (("train_loss", total / max(n, 1)), ("val_loss", vl), ("val_accuracy", vacc),
+                           ("lr", opt.param_groups[0]["lr"])):
+            curves[key].append(value)
         if vl < best - 1e-6:
             best, stale = vl, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -189,7 +190,8 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
             sched.step(vl)
         if stale >= cfg.patience or opt.param_groups[0]["lr"] < 1e-9 or time.perf_counter() - t0 > 60 * cfg.max_minutes:
             break
-    model.load_state_dict(best_state)
+    if best_state is not None:  # None only when no epoch ran (epochs = 0): keep the initial weights
+        model.load_state_dict(best_state)
     seconds = time.perf_counter() - t0
     test_loss, test_acc = evaluate(te)
     run = Path(directory) / "runs" / cfg.name
@@ -205,7 +207,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
 
 def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
-          state: str = "reduced") -> list[dict]:
+          state: Kind = "reduced") -> list[dict]:
     """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
     from tqdm import tqdm
 

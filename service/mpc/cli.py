@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.steps, desc="closed loop", unit="step")
 
     def on_step(rec):
-        r = rec.outcome.result
+        r = rec.result
         gap = f"{r.mip_gap:.1e}" if r.mip_gap is not None else "-"
         rows.append(f"{rec.step:>4} {rec.s0:>4} {rec.outcome.source:<20} {r.status.value:<12} {r.objective:>12.2f} "
                     f"{rec.stage_cost:>11.2f} {r.solve_time:>7.3f} {gap:>8}")
@@ -55,9 +55,9 @@ def run(args: argparse.Namespace) -> int:
         path = train_graph(net, ep.plant.records, args.out / f"train_graph.{suffix}",
                            f"{net.name}: closed loop from s0={spec.s0}, {len(ep.steps)} steps ({args.controller})")
     summary = {"spec": spec.__dict__, "cost": ep.cost, "steps": [
-        {"step": s.step, "s0": s.s0, "source": s.outcome.source, "status": s.outcome.result.status.value,
-         "objective": s.outcome.result.objective, "stage_cost": s.stage_cost,
-         "solve_time": s.outcome.result.solve_time, "mip_gap": s.outcome.result.mip_gap} for s in ep.steps]}
+        {"step": s.step, "s0": s.s0, "source": s.outcome.source, "status": s.result.status.value,
+         "objective": s.result.objective, "stage_cost": s.stage_cost,
+         "solve_time": s.result.solve_time, "mip_gap": s.result.mip_gap} for s in ep.steps]}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"wrote {path.with_suffix('.png')}, {path} and {args.out / 'summary.json'}")
     return 0

@@ -80,6 +80,12 @@ class StepRecord:
     outcome: StepOutcome
     stage_cost: float  # nonlinear cost of the applied services (docs/model.md (28))
 
+    @property
+    def result(self) -> MpcResult:
+        """The solve whose decision was applied (a recorded step always has one)."""
+        assert self.outcome.result is not None, "a recorded step has a result"
+        return self.outcome.result
+
 
 @dataclass
 class Episode:

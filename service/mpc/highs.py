@@ -45,7 +45,7 @@ _STATUS = {
     _HS.kUnbounded: SolveStatus.UNBOUNDED,
     _HS.kTimeLimit: SolveStatus.TIME_LIMIT,
     _HS.kInterrupt: SolveStatus.TIME_LIMIT,
-    _HS.kHighsInterrupt: SolveStatus.TIME_LIMIT,
+    _HS.kHighsInterrupt: SolveStatus.TIME_LIMIT,  # type: ignore[attr-defined]  # missing from highspy's stubs
 }
 
 

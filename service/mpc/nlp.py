@@ -185,13 +185,15 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     t0 = time.perf_counter()
     problem = build_problem(network, state)
     ncol = len(problem.cost)
-    if start is None or start.primal is None or start.primal.shape != (ncol,):
+    primal = None if start is None else start.primal
+    if primal is None or primal.shape != (ncol,):
         start = HighsModel(problem).solve_fixed(integers, time_limit)
-        if not start.status.feasible:
+        if not start.status.feasible or start.primal is None:
             return start
+        primal = start.primal
     model = NlpModel(network, problem)
     build = time.perf_counter() - t0
-    res = model.solve(integers, start.primal, max(time_limit - build, 1e-3))
+    res = model.solve(integers, primal, max(time_limit - build, 1e-3))
     return replace(res, build_time=build)
 
 

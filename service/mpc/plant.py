@@ -52,7 +52,7 @@ class Plant:
         self.s0 = s0
         self.depot = list(int(x) for x in depot)
         ops = network.operations
-        self._links = {}
+        self._links: dict[tuple[int, int], list] = {}
         for t in network.transfers:
             self._links.setdefault((t.line, t.platform), []).append(t)
         if s0 - max(int(ln.window_shift[-1]) for ln in network.lines) < 0 or s0 + 60 > J:
@@ -71,7 +71,7 @@ class Plant:
             int(self.depot[m] + ops.baseline_units * (ln.window_shift[-1] + HISTORY)) for m, ln in enumerate(network.lines))
         self._realise(todo, timetable=True)
         self.events: list[list[tuple[float, int]]] = [[] for _ in network.lines]  # (time, units), + back, - out
-        for m, ln in enumerate(network.lines):
+        for m in range(len(network.lines)):
             rec = self.records[m]
             done0 = ~np.isnan(rec.departure[0])
             doneP = ~np.isnan(rec.departure[-1])

@@ -191,7 +191,7 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     ops, w = network.operations, network.cost
     ln, ls = network.lines[m], state.lines[m]
     N, K, T = state.horizon, state.horizon - HISTORY, network.timetable.interval
-    cost_terms: list[tuple[np.ndarray, np.ndarray]] = []
+    cost_terms: list[tuple[np.ndarray, np.ndarray | float]] = []
     offset = 0.0
     P = ln.platforms
     lay = layouts[m]
@@ -241,7 +241,7 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     for p in sorted({t.platform for t in links}):
         src = [t for t in links if t.platform == p]
         kf = np.arange(HISTORY, N)
-        terms = [(tr[p, kf], 1)]
+        terms: list[tuple[np.ndarray, float]] = [(tr[p, kf], 1.0)]
         for t in src:
             terms.append((layouts[t.src_line].blocks["arr"][t.src_platform, kf + t.window_lag],
                           -ops.transfer_ratio))
@@ -278,12 +278,16 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     # Runs certainly back: local services 0 .. ret[f, 0] - 1 at P-1.
     rf, ri = np.nonzero(np.arange(N)[None, :] < ret[:, :1])
     rc, rk2 = comp_col[P - 1, ri], comp_const[P - 1, ri]
-    terms_r.append(rf[rc >= 0]), terms_c.append(units[rc[rc >= 0]]), terms_v.append(-np.ones((rc >= 0).sum()))
+    terms_r.append(rf[rc >= 0])
+    terms_c.append(units[rc[rc >= 0]])
+    terms_v.append(-np.ones((rc >= 0).sum()))
     np.add.at(rhs, rf[rc < 0], rk2[rc < 0])
     # Candidates: order * units, linearised with z where the returning run's units are a decision.
     gc, gk = comp_col[P - 1, i_ret], comp_const[P - 1, i_ret]
     kn = gc < 0
-    terms_r.append(fK[kn]), terms_c.append(oc[kn]), terms_v.append(-gk[kn].astype(float))
+    terms_r.append(fK[kn])
+    terms_c.append(oc[kn])
+    terms_v.append(-gk[kn].astype(float))
     if (~kn).any():
         z = b.columns(((~kn).sum(),), 0.0, ops.units_max)
         xi, lu = oc[~kn], units[gc[~kn]]
@@ -293,7 +297,9 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
         b.block([(z, 1), (xi, -L)], np.zeros(nz), INF)
         b.block([(z, 1), (lu, -1), (xi, -L)], np.full(nz, -INF), -L)
         b.block([(z, 1), (lu, -1), (xi, -U)], np.full(nz, -U), INF)
-        terms_r.append(fK[~kn]), terms_c.append(z), terms_v.append(-np.ones(nz))
+        terms_r.append(fK[~kn])
+        terms_c.append(z)
+        terms_v.append(-np.ones(nz))
     row0 = b.nrow
     b.rows += [row0 + x for x in terms_r]
     b.cols += terms_c

@@ -130,7 +130,7 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         "start_range": _pair(ep_raw, "start_range", "episodes", int, lambda v: 0 <= v[0] < v[1], "integers 0 <= lo < hi"),
         "end_margin": int(_get(ep_raw, "end_margin", "episodes", int, nonneg, "an integer >= 0")),
     }
-    parse_hhmm(demand["first_slot"], "demand.first_slot")
+    parse_hhmm(str(demand["first_slot"]), "demand.first_slot")
 
     lines_raw = _get(raw, "lines", "case", list, lambda v: len(v) > 0, "a non-empty list")
     lines = tuple(_build_line(i, lr, ops, tt, energy) for i, lr in enumerate(lines_raw))

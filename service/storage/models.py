@@ -25,7 +25,7 @@ class RequestRecord(Base):
     received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     body_sha256: Mapped[str] = mapped_column(String(64), index=True)
     body: Mapped[dict] = mapped_column(JSON)
-    decision: Mapped["DecisionRecord | None"] = relationship(back_populates="request", uselist=False)
+    decision: Mapped[DecisionRecord | None] = relationship(back_populates="request", uselist=False)
 
 
 class DecisionRecord(Base):

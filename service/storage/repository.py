@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
-
-from collections.abc import Callable
 from functools import wraps
 from typing import ParamSpec, TypeVar
 

@@ -91,3 +91,16 @@ def test_json_columns_keep_full_float_precision(repo):
     x = [0.1 + 0.2, 1 / 3, 8640.000000001, 1e16]
     repo.save(None, now(), body_hash({"x": x}), {"x": x}, dataclasses.replace(decision("d" * 32), response={"x": x}))
     assert repo.get_decision("d" * 32) == {"x": x}
+
+
+def test_database_failures_are_storage_errors(tmp_path):
+    """A database without the schema (or one that is down) fails as StorageError naming the operation."""
+    from service.errors import StorageError
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'empty.sqlite'}")  # never migrated: no tables
+    repo = Repository(sessions(engine))
+    with pytest.raises(StorageError, match="get_decision"):
+        repo.get_decision("0" * 32)
+    with pytest.raises(StorageError, match="save"):
+        repo.save(None, now(), "d", {}, decision("x"))
+    engine.dispose()
