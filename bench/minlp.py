@@ -24,7 +24,7 @@ from service.mpc.nlp import solve_nlp
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
 from service.mpc.quadratic import nonlinear_objective
-from service.network.case import load_case
+from service.network.loader import load_case
 
 RESULTS = Path(__file__).parent / "results"
 

@@ -19,7 +19,7 @@ from service.control.controller import ControlResult
 from service.errors import StateError
 from service.mpc.state import HISTORY, Decision, Integers, LineState, MpcState
 from service.mpc.validation import PAIR_FIELDS, Violation
-from service.network.case import Network, _parse_hhmm
+from service.network.case import Network
 from service.network.demand import Demand
 
 PAIRS = PAIR_FIELDS
@@ -74,11 +74,11 @@ def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: D
         errors += [_entry(Violation("lines", c, (), f"line {c!r} missing; the network has {codes}"), None)
                    for c in codes if c not in given]
     for ln in network.lines:
-        ls = req.lines[given[ln.code]] if ln.code in given else None
-        if ls is not None and ls.rates is not None and len({len(r) for r in ls.rates}) > 1:
-            bad = next(p for p, r in enumerate(ls.rates) if len(r) != len(ls.rates[0]))
-            errors.append(_entry(Violation("rates", ln.code, (bad,), f"row {bad} has {len(ls.rates[bad])} values, "
-                                           f"row 0 has {len(ls.rates[0])} (expected [{ln.platforms}, {N + 1}])"),
+        rows = req.lines[given[ln.code]].rates if ln.code in given else None
+        if rows is not None and len({len(r) for r in rows}) > 1:
+            bad = next(p for p, r in enumerate(rows) if len(r) != len(rows[0]))
+            errors.append(_entry(Violation("rates", ln.code, (bad,), f"row {bad} has {len(rows[bad])} values, "
+                                           f"row 0 has {len(rows[0])} (expected [{ln.platforms}, {N + 1}])"),
                                  given[ln.code]))
     if errors:
         raise _problem(errors)
@@ -97,6 +97,30 @@ def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: D
             waiting=np.asarray(ls.waiting, dtype=float), planned_arrival=arr["planned_arrival"],
             depot=int(ls.depot), rates=rates))
     return MpcState(int(req.s0), int(N), tuple(lines))
+
+
+def network_body(network: Network, horizon: int) -> dict:
+    """The body of GET /network: lines, stations, platforms, the array shapes a client must send, the timetable."""
+    ops, tt = network.operations, network.timetable
+    lines = []
+    for ln in network.lines:
+        P = ln.platforms
+        lines.append({
+            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
+                                                           zip(ln.station_codes, ln.station_names)],
+            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
+            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
+            "return_lag": list(ln.return_lag),
+            "shapes": {f: [P, HISTORY] for f in PAIRS} | {"waiting": [P], "rates": [P, horizon + 1], "depot": []},
+        })
+    return {"api_version": API_VERSION, "name": network.name, "digest": network.digest, "horizon": horizon,
+            "history": HISTORY, "lines": lines,
+            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
+                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
+            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
+            "transfers": [{"line": network.lines[t.line].code, "platform": t.platform,
+                           "from_line": network.lines[t.src_line].code, "from_platform": t.src_platform}
+                          for t in network.transfers]}
 
 
 def state_to_body(network: Network, state: MpcState, request_id: str | None = None, rates: bool = True,
@@ -143,7 +167,7 @@ def decision_from_body(network: Network, body: dict) -> Decision:
 
 def iso_times(network: Network, day: date, seconds: np.ndarray) -> list:
     """Local ISO 8601 times (to the second) of ``seconds`` from the case's time origin on ``day``."""
-    origin = _parse_hhmm(network.timetable.time_origin, "timetable.time_origin")
+    origin = network.timetable.origin_s
     base = np.datetime64(day.isoformat(), "s") + np.timedelta64(origin, "s")
     t = base + np.rint(np.asarray(seconds, float)).astype("timedelta64[s]")
     return np.datetime_as_string(t, unit="s").tolist()
@@ -162,7 +186,7 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
                  "objective": a.objective} for a in cr.attempts]
     body = {
         "api_version": API_VERSION, "schedule_id": schedule_id, "request_id": request_id,
-        "status": cr.outcome.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
+        "status": cr.status.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
         "state_time": state_time, "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
         "service_day": day.isoformat(), "objective": cr.objective, "model_version": cr.model_version,
         "provenance": {"source": cr.source, "rank": cr.rank, "networks_tried": cr.networks_tried,
@@ -170,7 +194,7 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
         "timings": {k: None if v is None else round(float(v), 6) for k, v in timings.items()},
         "decision": None, "schedule": None, "replayed": False,
     }
-    if cr.result is None or cr.result.lines is None:
+    if cr.result is None or cr.result.lines is None or cr.result.integers is None:
         return body
     dec = cr.decision()
     body["decision"] = {"lines": [

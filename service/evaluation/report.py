@@ -125,7 +125,7 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
              "Scale: " + ", ".join(f"{k} {v}" for k, v in scale.items()), "",
              f"Benchmark (I): {next((m.label for m in methods if m.key == REFERENCE), '?')}.", "",
              "Gap: per step, against (I), on the realised nonlinear index. Time: CPU time of the control call per "
-             "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: MODEL.md G.2 (4745 samples, Gurobi, Xeon).", "",
+             "step (process CPU, so other load on the machine does not inflate it; wall time in results.json). Paper: its Table 2 (4745 samples, Gurobi, Xeon; docs/model.md section 10).", "",
              table(stats, methods), "", "Decision sources (share of steps, steps; for (I) the winning candidate; "
              "`+lp` an NLP step that fell back to the LP's plan):", ""]
     for k, s in stats.items():

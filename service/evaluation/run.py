@@ -17,14 +17,14 @@ from tqdm import tqdm
 from service.evaluation.methods import Method
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, episode
-from service.network.case import load_case
+from service.network.loader import load_case
 
 
 def episode_job(job: tuple) -> dict:
     """Run one method on one episode; returns per-step realised costs, times and sources.
 
-    A controller that finds no schedule ends the episode there: the steps so far are kept and ``aborted``
-    says why, so one failed episode does not cost the other jobs' results.
+    A controller that finds no schedule answers so (status and reason) and the episode ends there: the steps so
+    far are kept and ``aborted`` records why, so one failed episode does not cost the other jobs' results.
     """
     method_dict, case, seed, steps, horizon, *rest = job
     partial = Path(rest[0]) if rest and rest[0] else None
@@ -32,28 +32,25 @@ def episode_job(job: tuple) -> dict:
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
     records = []
-    aborted = None
 
     def on_step(rec):
         records.append(rec)
         if partial is not None:
-            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped")))
+            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped", None)))
 
-    try:
-        episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step)
-    except RuntimeError as exc:  # the controller's "no schedule" (closed_loop_controller, fallback)
-        aborted = str(exc)
-    return _result(method, spec, records, aborted)
+    ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step)
+    stopped = ep.stopped
+    return _result(method, spec, ep.steps, None if stopped is None else stopped.reason,
+                   None if stopped is None else stopped.status.value)
 
 
-def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None) -> dict:
+def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None, status: str | None) -> dict:
     return {
         "method": method.key, "label": method.label, "seed": spec.seed, "s0": spec.s0,
-        "cost": float(sum(s.stage_cost for s in records)), "aborted": aborted,
+        "cost": float(sum(s.stage_cost for s in records)), "aborted": aborted, "aborted_status": status,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
-                   "source": s.outcome.source, "status": s.outcome.result.status.value,
-                   "objective": s.outcome.result.objective, "mip_gap": s.outcome.result.mip_gap,
-                   "nodes": s.outcome.result.nodes}
+                   "source": s.outcome.source, "status": s.result.status.value,
+                   "objective": s.result.objective, "mip_gap": s.result.mip_gap, "nodes": s.result.nodes}
                   for s in records],
     }
 

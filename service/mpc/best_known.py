@@ -1,6 +1,6 @@
 """The best known schedule of a state on the nonlinear index, and the MINLP (II), as closed-loop controllers.
 
-Why: the paper measures every method against (I), the MINLP on the nonlinear index (MODEL.md B.6) with a long
+Why: the paper measures every method against (I), the MINLP on the nonlinear index (docs/model.md (28)) with a long
 limit, so a gap is a distance to the best schedule known. Here no solver proves that optimum on Beijing in the
 time a step may take, so (I) is the best of three candidates, each a schedule of the same window:
 
@@ -24,13 +24,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from service.mpc.episode import Controller, fallback, timed
+from service.mpc.episode import Answer, EpisodeController, NoSchedule, fallback, timed
 from service.mpc.highs import HighsModel
 from service.mpc.minlp import TIME_LIMIT, MinlpReport, solve_minlp
 from service.mpc.nlp import HIGHS_TOL, NlpModel, project, violation
-from service.mpc.quadratic import nonlinear_objective
 from service.mpc.problem import Problem, build_problem, schedule
-from service.mpc.results import MpcResult
+from service.mpc.quadratic import nonlinear_objective
+from service.mpc.results import ControlStatus, MpcResult
 from service.mpc.state import MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
@@ -40,7 +40,7 @@ MINLP_BENCHMARK_LIMIT = 600.0  # s, SCIP's limit inside (I): the paper's benchma
 
 @dataclass(frozen=True)
 class Candidate:
-    """One schedule of a window and its cost on the nonlinear index (MODEL.md B.6)."""
+    """One schedule of a window and its cost on the nonlinear index (docs/model.md (28))."""
 
     source: str
     result: MpcResult
@@ -55,30 +55,46 @@ def best_of(candidates: list[Candidate]) -> Candidate:
 
 
 def minlp_point(network: Network, problem: Problem, starts: list[np.ndarray], time_limit: float,
-                node_limit: int | None = None, log: str | None = None) -> tuple[MpcResult | None, MinlpReport, bool]:
+                node_limit: int | None = None, log: str | None = None,
+                source: str = "minlp") -> tuple[Candidate | None, MinlpReport]:
     """SCIP's best point from ``starts``, projected onto the LP's feasible set at its integers where it misses
-    HiGHS's tolerance; returns (result with the nonlinear cost as objective, or None; SCIP's report; projected)."""
+    HiGHS's tolerance (then the source gets ``:projected``); None where SCIP or the projection gives no point."""
     res, report = solve_minlp(network, problem, starts, max(time_limit, 1.0), node_limit, log)
-    if not res.status.feasible:
-        return None, report, False
+    if not res.status.feasible or res.primal is None or res.integers is None:
+        return None, report
     f = nonlinear_objective(network, problem)
-    x, projected = res.primal, False
-    if violation(problem, x) > HIGHS_TOL:
-        x, projected = project(problem, res.integers, f, x), True
-        if x is None:
-            return None, report, True
+    x: np.ndarray | None = res.primal
+    if violation(problem, res.primal) > HIGHS_TOL:
+        x, source = project(problem, res.integers, f, res.primal), f"{source}:projected"
+    if x is None:
+        return None, report
     lines, _ = schedule(problem, x)
-    return replace(res, objective=f(x), lines=lines, primal=x), report, projected
+    return Candidate(source, replace(res, objective=f(x), lines=lines, primal=x), f(x)), report
 
 
-def _milp(network: Network, state: MpcState, time_limit: float, mip_gap: float) -> tuple[Problem, MpcResult]:
+def _milp(network: Network, state: MpcState, time_limit: float,
+          mip_gap: float) -> tuple[Problem, MpcResult, Candidate | None]:
+    """The MILP of ``state`` and, where it has a solution, that solution as a candidate on the nonlinear index."""
     check_state(network, state)
     problem = build_problem(network, state)
-    return problem, HighsModel(problem).solve_milp(time_limit, mip_gap)
+    milp = HighsModel(problem).solve_milp(time_limit, mip_gap)
+    if not milp.status.feasible or milp.primal is None:
+        return problem, milp, None
+    cost = nonlinear_objective(network, problem)(milp.primal)
+    return problem, milp, Candidate("milp", replace(milp, objective=cost), cost)
+
+
+def _fallback(network: Network, state: MpcState) -> Answer:
+    """As the MILP controller does: minimum units in the planned order, or no schedule."""
+    res = fallback(network, state)
+    if not res.status.feasible:
+        return NoSchedule(ControlStatus.INFEASIBLE, f"no feasible plan at s0={state.s0}: the MILP and the "
+                                                     f"fallback LP are {res.status}")
+    return res.decision(), "fallback:keep_order", res
 
 
 def minlp_controller(network: Network, time_limit: float = TIME_LIMIT, mip_gap: float = 1e-3,
-                     node_limit: int | None = None) -> Controller:
+                     node_limit: int | None = None) -> EpisodeController:
     """(II): the MILP first (its solution is SCIP's start), then SCIP with the rest of ``time_limit``.
 
     Source ``minlp`` where SCIP's point is applied (``minlp:projected`` where it was projected), ``milp`` where
@@ -86,19 +102,14 @@ def minlp_controller(network: Network, time_limit: float = TIME_LIMIT, mip_gap: 
     """
 
     @timed
-    def control(state: MpcState):
+    def control(state: MpcState) -> Answer:
         t0 = time.perf_counter()
-        problem, milp = _milp(network, state, time_limit, mip_gap)
-        if not milp.status.feasible:
-            res = fallback(network, state)
-            return res.decision(), "fallback:keep_order", res
-        f = nonlinear_objective(network, problem)
-        start = Candidate("milp", replace(milp, objective=f(milp.primal)), f(milp.primal))
+        problem, _, start = _milp(network, state, time_limit, mip_gap)
+        if start is None or start.result.primal is None:
+            return _fallback(network, state)
         left = time_limit - (time.perf_counter() - t0)
-        res, _, projected = minlp_point(network, problem, [milp.primal], left, node_limit)
-        cands = [start] if res is None else [start, Candidate("minlp:projected" if projected else "minlp", res,
-                                                               res.objective)]
-        best = best_of(cands)
+        scip, _ = minlp_point(network, problem, [start.result.primal], left, node_limit)
+        best = best_of([start] if scip is None else [start, scip])
         return best.result.decision(), best.source, best.result
 
     return control
@@ -106,7 +117,7 @@ def minlp_controller(network: Network, time_limit: float = TIME_LIMIT, mip_gap: 
 
 def best_known_controller(network: Network, milp_limit: float = 600.0, mip_gap: float = 1e-4,
                           minlp_limit: float = MINLP_BENCHMARK_LIMIT, nlp_limit: float = 240.0,
-                          node_limit: int | None = None) -> Controller:
+                          node_limit: int | None = None) -> EpisodeController:
     """(I): the best of the MILP, the MILP's integers re-timed by the NLP, and SCIP's MINLP from both.
 
     Each solver has its own limit (a benchmark has no step budget). The applied result's objective is its cost
@@ -114,21 +125,19 @@ def best_known_controller(network: Network, milp_limit: float = 600.0, mip_gap: 
     """
 
     @timed
-    def control(state: MpcState):
-        problem, milp = _milp(network, state, milp_limit, mip_gap)
-        if not milp.status.feasible:
-            res = fallback(network, state)
-            return res.decision(), "fallback:keep_order", res
-        f = nonlinear_objective(network, problem)
-        cands = [Candidate("milp", replace(milp, objective=f(milp.primal)), f(milp.primal))]
-        starts = [milp.primal]
-        nlp = NlpModel(network, problem).solve(milp.integers, milp.primal, nlp_limit)
-        if nlp.result.status.feasible:
-            cands.append(Candidate("milp+nlp", nlp.result, nlp.result.objective))
-            starts.append(nlp.result.primal)
-        res, _, _ = minlp_point(network, problem, starts, minlp_limit, node_limit)
-        if res is not None:
-            cands.append(Candidate("minlp", res, res.objective))
+    def control(state: MpcState) -> Answer:
+        problem, milp, start = _milp(network, state, milp_limit, mip_gap)
+        if start is None or start.result.primal is None or milp.integers is None:
+            return _fallback(network, state)
+        cands = [start]
+        starts = [start.result.primal]
+        nlp = NlpModel(network, problem).solve(milp.integers, start.result.primal, nlp_limit).result
+        if nlp.status.feasible and nlp.primal is not None and nlp.objective is not None:
+            cands.append(Candidate("milp+nlp", nlp, nlp.objective))
+            starts.append(nlp.primal)
+        scip, _ = minlp_point(network, problem, starts, minlp_limit, node_limit)
+        if scip is not None:
+            cands.append(replace(scip, source="minlp"))  # projected or not: the name of the method that won
         best = best_of(cands)
         return best.result.decision(), f"best:{best.source}", best.result
 

@@ -1,6 +1,6 @@
 """The MINLP (paper II): the MILP's rows and integers with the nonlinear index as objective, by SCIP.
 
-Why: the paper's (II) and its benchmark (I) optimise the nonlinear (bilinear) index of MODEL.md B.6 over the
+Why: the paper's (II) and its benchmark (I) optimise the nonlinear (bilinear) index of docs/model.md (28) over the
 integers too. Its three bilinear terms per service (``n d``, ``nb d``, ``dep d``) make the problem nonconvex;
 SCIP (bundled in PyPI's ``pyscipopt``) handles that by spatial branch and bound, so, unlike a local NLP solver,
 its dual bound is a valid lower bound and its incumbent is a feasible point of the whole problem.
@@ -24,27 +24,28 @@ import multiprocessing as mp
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyscipopt
 
-from service.mpc.quadratic import Quadratic, nonlinear_objective
 from service.mpc.problem import Problem, schedule
-from service.mpc.results import MpcResult, Status
+from service.mpc.quadratic import Quadratic, nonlinear_objective
+from service.mpc.results import MpcResult, SolveStatus
 from service.network.case import Network
 
 TIME_LIMIT = 240.0  # s, the paper's (II)
 # SCIP's statuses as outcomes; a time limit keeps its incumbent (the start at least).
 _STATUS = {
-    "optimal": Status.OPTIMAL,
-    "gaplimit": Status.OPTIMAL,
-    "timelimit": Status.TIME_LIMIT,
-    "nodelimit": Status.TIME_LIMIT,
-    "memlimit": Status.TIME_LIMIT,
-    "userinterrupt": Status.TIME_LIMIT,
-    "infeasible": Status.INFEASIBLE,
-    "inforunbd": Status.INFEASIBLE,
-    "unbounded": Status.UNBOUNDED,
+    "optimal": SolveStatus.OPTIMAL,
+    "gaplimit": SolveStatus.OPTIMAL,
+    "timelimit": SolveStatus.TIME_LIMIT,
+    "nodelimit": SolveStatus.TIME_LIMIT,
+    "memlimit": SolveStatus.TIME_LIMIT,
+    "userinterrupt": SolveStatus.TIME_LIMIT,
+    "infeasible": SolveStatus.INFEASIBLE,
+    "inforunbd": SolveStatus.INFEASIBLE,
+    "unbounded": SolveStatus.UNBOUNDED,
 }
 
 
@@ -145,13 +146,13 @@ class MinlpModel:
         t0 = time.perf_counter()
         m.optimize()
         elapsed = time.perf_counter() - t0
-        status = _STATUS.get(m.getStatus(), Status.ERROR)
+        status = _STATUS.get(m.getStatus(), SolveStatus.ERROR)
         nsols = m.getNSols()
-        report_args = dict(nodes=int(m.getNNodes()), starts_accepted=accepted, solutions_found=int(nsols),
+        report_args: dict[str, Any] = dict(nodes=int(m.getNNodes()), starts_accepted=accepted, solutions_found=int(nsols),
                            presolve_s=float(m.getPresolvingTime()), solve_s=float(m.getSolvingTime()),
                            lp_iterations=int(m.getNLPIterations()))
         if nsols == 0:
-            status = Status.TIME_LIMIT_NO_SOLUTION if status == Status.TIME_LIMIT else status
+            status = SolveStatus.TIME_LIMIT_NO_SOLUTION if status == SolveStatus.TIME_LIMIT else status
             return (MpcResult(status, None, None, None, elapsed, 0),
                     MinlpReport(None, _finite(m.getDualbound()), improved=False, **report_args))
         best = m.getBestSol()
@@ -159,8 +160,8 @@ class MinlpModel:
         x[p.integer] = np.rint(x[p.integer])
         obj = self.objective(x)
         improved = bool(values) and obj < min(values) - 1e-9 * abs(min(values))
-        if status not in (Status.OPTIMAL, Status.TIME_LIMIT):
-            status = Status.TIME_LIMIT  # a solution but an odd stop (e.g. a restart limit): keep the point
+        if status not in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT):
+            status = SolveStatus.TIME_LIMIT  # a solution but an odd stop (e.g. a restart limit): keep the point
         lines, ints = schedule(p, x)
         return (MpcResult(status, obj, ints, lines, elapsed, 0, mip_gap=_gap(m), nodes=int(m.getNNodes()), primal=x),
                 MinlpReport(_finite(m.getPrimalbound()), _finite(m.getDualbound()), improved=improved, **report_args))

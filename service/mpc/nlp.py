@@ -1,7 +1,7 @@
-"""The fixed-integer NLP (MODEL.md B.7): the nonlinear index of B.6 under the LP's own constraints, by Ipopt.
+"""The fixed-integer NLP (docs/model.md (41)): the nonlinear index (28) under the LP's own constraints, by Ipopt.
 
 Why: the LP prices every delay at its bound Δ (the linear index), so it pushes departures towards the latest
-allowed time (MODEL.md I.3); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
+allowed time (docs/model.md (27)); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
 re-optimise the continuous variables on the index the evaluation measures. The rows and bounds are exactly the
 LP's (:func:`service.mpc.problem.build_problem`) with the integer columns fixed by bounds, so the LP solution with
 the same integers is a feasible start point, and Ipopt starts there.
@@ -37,11 +37,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import casadi
 import numpy as np
 
-from service.mpc.episode import Controller, timed
+from service.mpc.episode import Answer, EpisodeController, NoSchedule, timed
 from service.mpc.highs import HighsModel
-from service.mpc.quadratic import Quadratic, nonlinear_objective
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
-from service.mpc.results import MpcResult, Status
+from service.mpc.quadratic import Quadratic, nonlinear_objective
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.state import Integers, MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
@@ -54,7 +54,7 @@ IPOPT = {
     # tolerance. Keep them exact.
     "ipopt.bound_relax_factor": 0.0,
     "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes",
-    # Early termination, the paper's rule in Ipopt's terms (MODEL.md C.3: stop once the objective stops
+    # Early termination, the paper's rule in Ipopt's terms (docs/model.md (41): stop once the objective stops
     # improving): on some Beijing states the multipliers grow without limit (dual infeasibility 1e11-1e14 once
     # the barrier is small), no dual tolerance is ever met, and Ipopt crawls for hundreds of iterations
     # (361-637 measured) for < 0.01 % of the objective. So "acceptable" = feasible, complementarity <= 1e-2 and a relative
@@ -66,12 +66,12 @@ IPOPT = {
 # Ipopt's return statuses as outcomes (the acceptable level is the early termination above); any other
 # (restoration failure, an evaluation error) is an error.
 _STATUS = {
-    "Solve_Succeeded": Status.OPTIMAL,
-    "Solved_To_Acceptable_Level": Status.OPTIMAL,
-    "Maximum_WallTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_Iterations_Exceeded": Status.TIME_LIMIT,
-    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Solve_Succeeded": SolveStatus.OPTIMAL,
+    "Solved_To_Acceptable_Level": SolveStatus.OPTIMAL,
+    "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_CpuTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_Iterations_Exceeded": SolveStatus.TIME_LIMIT,
+    "Infeasible_Problem_Detected": SolveStatus.INFEASIBLE,
 }
 
 
@@ -144,12 +144,13 @@ def project(problem: Problem, integers: Integers, objective: Quadratic, target: 
         row_lower=np.concatenate([problem.row_lower, goal]), row_upper=np.concatenate([problem.row_upper, goal]),
         a_start=start, a_index=rows[order].astype(np.int32), a_value=vals[order])
     first = HighsModel(nearest).solve_fixed(integers, time_limit)
-    if not first.status.feasible:
+    if not first.status.feasible or first.primal is None:
         return None
-    times = first.primal[:ncol][d]
+    near = first.primal[:ncol]
+    times = near[d]
     # 2. The flows' exact cost at fixed departures: d(x) enters every bilinear term as its column factor.
     cost = objective.c.copy()
-    np.add.at(cost, objective.q_row, objective.q_val * first.primal[:ncol][objective.q_col])
+    np.add.at(cost, objective.q_row, objective.q_val * near[objective.q_col])
     lo, hi = problem.col_lower.copy(), problem.col_upper.copy()
     lo[d] = hi[d] = times
     flows = replace(problem, cost=cost, offset=objective.c0, col_lower=lo, col_upper=hi)
@@ -211,10 +212,10 @@ class NlpModel:
         try:
             sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=p.row_lower[self.rows], ubg=p.row_upper[self.rows])
         except RuntimeError:  # casadi raises where Ipopt itself fails (e.g. an evaluation error)
-            return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, "exception", None, t0, 0)
+            return self._answer(integers, x0, Point.NONE, SolveStatus.OPTIMAL, "exception", None, t0, 0)
         stats = solver.stats()
         ipopt = str(stats["return_status"])
-        status = _STATUS.get(ipopt, Status.ERROR)
+        status = _STATUS.get(ipopt, SolveStatus.ERROR)
         iterations = int(stats.get("iter_count", 0))
         x = np.clip(np.asarray(sol["x"]).ravel(), lbx, ubx)
         worst = violation(p, x) if np.isfinite(x).all() else float("inf")
@@ -231,12 +232,12 @@ class NlpModel:
             left = max(time_limit - (time.perf_counter() - t0), 1.0)
             point, how = project(p, integers, self.objective, x, left), Point.PROJECTED
             if point is None:
-                return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, ipopt, worst, t0, iterations)
+                return self._answer(integers, x0, Point.NONE, SolveStatus.OPTIMAL, ipopt, worst, t0, iterations)
         else:
-            return self._answer(integers, x0, Point.NONE, Status.OPTIMAL, ipopt, worst, t0, iterations)
+            return self._answer(integers, x0, Point.NONE, SolveStatus.OPTIMAL, ipopt, worst, t0, iterations)
         if self.objective(point) > self.objective(x0):
-            return self._answer(integers, x0, Point.START, Status.OPTIMAL, ipopt, worst, t0, iterations)
-        return self._answer(integers, point, how, status if status.feasible else Status.TIME_LIMIT, ipopt,
+            return self._answer(integers, x0, Point.START, SolveStatus.OPTIMAL, ipopt, worst, t0, iterations)
+        return self._answer(integers, point, how, status if status.feasible else SolveStatus.TIME_LIMIT, ipopt,
                             worst, t0, iterations)
 
     def _answer(self, integers, x, how, status, ipopt, worst, t0, iterations) -> Retimed:
@@ -259,19 +260,20 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     ncol = len(problem.cost)
     if start is None or start.primal is None or start.primal.shape != (ncol,):
         start = HighsModel(problem).solve_fixed(integers, time_limit)
-        if not start.status.feasible:
+        if not start.status.feasible or start.primal is None:
             return Retimed(start, Point.NONE, "not run", None)
+    x0 = start.primal
     model = NlpModel(network, problem)
     build = time.perf_counter() - t0
-    out = model.solve(integers, start.primal, max(time_limit - build, 1e-3), project_point)
+    out = model.solve(integers, x0, max(time_limit - build, 1e-3), project_point)
     return replace(out, result=replace(out.result, build_time=build))
 
 
 SUFFIX = {Point.IPOPT: "+nlp", Point.PROJECTED: "+nlp:projected", Point.START: "+lp:kept", Point.NONE: "+lp"}
 
 
-def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.0,
-                   project: bool = True) -> Controller:
+def nlp_controller(network: Network, inner: EpisodeController, time_limit: float = 240.0,
+                   project: bool = True) -> EpisodeController:
     """The inner controller picks the integers (and its LP is the start); the NLP re-optimises the times.
 
     Learning + NLP (paper IV, VI): the served learned controller answers as always (first feasible network,
@@ -283,8 +285,10 @@ def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.
     """
 
     @timed
-    def control(state: MpcState):
+    def control(state: MpcState) -> Answer:
         out = inner(state)
+        if out.decision is None or out.result is None or out.result.integers is None:
+            return NoSchedule(out.status, out.reason or "the inner controller found no schedule")
         nlp = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time, project)
         res = nlp.result
         if res.status.feasible:

@@ -1,4 +1,4 @@
-"""The nonlinear index of MODEL.md B.6 over a window problem's columns, as a quadratic form.
+"""The nonlinear index of docs/model.md (28) over a window problem's columns, as a quadratic form.
 
 Why a module of its own: the NLP (casadi) and the MINLP (SCIP) both optimise it, and the two solvers must not be
 loaded in one process (docs/mpc.md), so the one definition lives apart from either.
@@ -37,7 +37,7 @@ class Quadratic:
 
 
 def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
-    """The index of MODEL.md B.6 (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
+    """The index of docs/model.md (28) (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
     w, T = network.cost, network.timetable.interval
     rows, cols, vals = [], [], []
     c = np.zeros(len(problem.cost))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from service.mpc.checker import check_window
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from tests.conftest import plant_for
 
 pytest.importorskip("pyscipopt", reason="pyscipopt not installed (pip install '.[minlp]')")
@@ -21,7 +21,7 @@ H = 8
 
 
 def _cand(source, cost):
-    return Candidate(source, MpcResult(Status.OPTIMAL, cost, None, None, 0.0, 0), cost)
+    return Candidate(source, MpcResult(SolveStatus.OPTIMAL, cost, None, None, 0.0, 0), cost)
 
 
 def test_best_of_picks_the_minimum_and_breaks_ties_by_order():

@@ -72,10 +72,10 @@ def test_an_infeasible_state_stays_infeasible(tiny):
 
 def _schedule_of(problem, integers, x):
     from service.mpc.problem import schedule
-    from service.mpc.results import MpcResult, Status
+    from service.mpc.results import MpcResult, SolveStatus
 
     lines, _ = schedule(problem, x)
-    return MpcResult(Status.OPTIMAL, None, integers, lines, 0.0, 0, primal=x)
+    return MpcResult(SolveStatus.OPTIMAL, None, integers, lines, 0.0, 0, primal=x)
 
 
 @pytest.mark.parametrize("seed", [1, 4])

@@ -22,7 +22,7 @@ from service.learning.ensemble import load_ensemble
 from service.mpc.episode import EpisodeSpec, episode
 from service.mpc.nlp import nlp_controller
 from service.mpc.solve import solve_milp
-from service.network.case import load_case
+from service.network.loader import load_case
 
 SEED, STEPS, HORIZON = 500002, 14, 40
 OUT = Path(__file__).with_name("vi_500002.json")
@@ -46,15 +46,10 @@ def main() -> None:
                                    "running": [a.tolist() for a in dec.running], "units": list(dec.units)}})
         print(rec.s0, out.source, flush=True)
 
-    try:
-        ep = episode(net, controller, spec, STEPS, HORIZON, on_step=record)
-        final = ep.plant.state(HORIZON)
-    except RuntimeError as exc:  # the controller found no schedule: the state it failed on is the one we want
-        print("stopped:", exc)
-        final = None
-    last = {"s0": None, "milp": None}
-    if final is not None:
-        last = {"s0": final.s0, "milp": solve_milp(net, final, 120.0).status.value}
+    ep = episode(net, controller, spec, STEPS, HORIZON, on_step=record)
+    final = ep.plant.state(HORIZON)
+    last = {"s0": final.s0, "milp": solve_milp(net, final, 120.0).status.value,
+            "stopped": None if ep.stopped is None else ep.stopped.reason}
     OUT.write_text(json.dumps({"seed": SEED, "horizon": HORIZON, "spec": {"s0": spec.s0, "depot": list(spec.depot)},
                                "steps": steps, "after": last}))
     print("wrote", OUT, last)
