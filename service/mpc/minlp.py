@@ -11,19 +11,25 @@ so the quadratic is one constraint ``f(x) <= z`` and ``z`` is minimised. The sol
 MILP's solution, and the NLP's at the MILP's integers where known), so SCIP's answer is never worse than them.
 
 **One solver per process.** SCIP's library carries its own Ipopt (for its NLP heuristics) and casadi loads
-another; with both in one process SCIP aborted on Beijing states (``free(): invalid pointer``, twice, once its
-root LP was solved), while the tiny case happened to pass. So :func:`solve_minlp` runs SCIP in a fresh spawned
-process that never imports casadi; this module imports neither casadi nor the NLP.
+another; with both in one process SCIP aborted on Beijing states (``free(): invalid pointer``, ``corrupted size
+vs. prev_size``; five times, also in a ``multiprocessing`` child, which re-imports the parent's main module and
+with it casadi), while the tiny case happened to pass. So :func:`solve_minlp` runs SCIP in a fresh interpreter
+(``python -c``) that imports this module only; this module imports neither casadi nor the NLP. A child that
+dies anyway is an outcome (status ``error``, the reason in the report), not an exception.
 
 This is the only module that imports pyscipopt (the optional extra ``minlp``).
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -62,6 +68,7 @@ class MinlpReport:
     presolve_s: float = 0.0  # s of SCIP's clock (CPU) in presolving
     solve_s: float = 0.0  # s of SCIP's clock (CPU) in all
     lp_iterations: int = 0
+    error: str | None = None  # why SCIP's process gave no answer (it died), or None
 
 
 def _rows(problem: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -183,10 +190,28 @@ def _solve_here(network: Network, problem: Problem, starts: list[np.ndarray], ti
 
 def solve_minlp(network: Network, problem: Problem, starts: list[np.ndarray], time_limit: float = TIME_LIMIT,
                 node_limit: int | None = None, log: str | None = None) -> tuple[MpcResult, MinlpReport]:
-    """Build and solve the MINLP in a fresh process (see the module docstring: never beside casadi).
+    """Build and solve the MINLP in a fresh interpreter (see the module docstring: never beside casadi).
 
     ``time_limit`` is SCIP's CPU limit; the model's assembly in the child comes on top. The child's CPU time
-    counts for the caller's process as a finished child's (``resource.RUSAGE_CHILDREN``).
+    counts for the caller as a finished child's (``resource.RUSAGE_CHILDREN``). Arguments and answer travel
+    as pickles (stdin, a temporary file).
     """
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
-        return pool.submit(_solve_here, network, problem, starts, time_limit, node_limit, log).result()
+    t0 = time.perf_counter()
+    payload = pickle.dumps((network, problem, starts, time_limit, node_limit, log))
+    env = os.environ | {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    with tempfile.TemporaryDirectory(prefix="resched-minlp-") as tmp:
+        out = Path(tmp) / "answer.pickle"
+        proc = subprocess.run([sys.executable, "-c", "from service.mpc.minlp import _child; _child()", str(out)],
+                              input=payload, env=env, capture_output=True, check=False)
+        if proc.returncode == 0 and out.exists():
+            answer: tuple[MpcResult, MinlpReport] = pickle.loads(out.read_bytes())
+            return answer
+    why = f"SCIP's process ended with code {proc.returncode}: {proc.stderr.decode(errors='replace')[-300:]}"
+    return (MpcResult(SolveStatus.ERROR, None, None, None, time.perf_counter() - t0, 0),
+            MinlpReport(None, None, 0, 0, 0, False, error=why))
+
+
+def _child() -> None:
+    """The child's side of :func:`solve_minlp`: arguments from stdin, the answer to the file named in argv."""
+    args = pickle.loads(sys.stdin.buffer.read())
+    Path(sys.argv[1]).write_bytes(pickle.dumps(_solve_here(*args)))

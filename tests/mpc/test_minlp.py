@@ -48,3 +48,17 @@ def test_a_start_is_kept_when_scip_has_no_time(tiny):
     assert res.status.feasible and report.starts_accepted == 1
     assert res.objective <= f(milp.primal) + 1e-9
     assert violation(problem, milp.primal) <= HIGHS_TOL
+
+
+def test_a_dead_scip_process_is_an_outcome_not_an_exception(tiny, monkeypatch):
+    import subprocess
+
+    import service.mpc.minlp as minlp
+
+    state = plant_for(tiny, 2).state(H)
+    problem = build_problem(tiny, state)
+    dead = subprocess.CompletedProcess([], -6, b"", b"free(): invalid pointer\n")
+    monkeypatch.setattr(minlp.subprocess, "run", lambda *a, **k: dead)
+    res, report = solve_minlp(tiny, problem, [], node_limit=1)
+    assert res.status == "error" and res.lines is None
+    assert report.error is not None and "code -6" in report.error and "invalid pointer" in report.error
