@@ -133,8 +133,9 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
             f"{src} {100 * v:.1f} % ({round(v * s['steps'])})" for src, v in s["sources"].items()))
     aborted = [(k, seed, why) for k, st in stats.items() for seed, why in st["aborted"].items()]
     if aborted:
-        lines += ["", "Episodes ended early because the controller found no schedule (their steps so far count in the "
-                  "per-step figures, not in the per-episode ones):", ""]
+        lines += ["", "Episodes that ended early, because the controller found no schedule or because the run stopped "
+                  "before the episode's end (their steps so far count in the per-step figures, not in the "
+                  "per-episode ones):", ""]
         lines += [f"- {k}, episode {seed}: {why}" for k, seed, why in aborted]
     lines += ["", "Per-episode gap (whole-episode cost):", ""]
     for k, s in stats.items():
