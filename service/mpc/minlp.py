@@ -10,12 +10,12 @@ The rows, bounds and integer columns are :func:`service.mpc.problem.build_proble
 so the quadratic is one constraint ``f(x) <= z`` and ``z`` is minimised. The solve starts from given points (the
 MILP's solution, and the NLP's at the MILP's integers where known), so SCIP's answer is never worse than them.
 
-**One solver per process.** SCIP's library carries its own Ipopt (for its NLP heuristics) and casadi loads
-another; with both in one process SCIP aborted on Beijing states (``free(): invalid pointer``, ``corrupted size
-vs. prev_size``; five times, also in a ``multiprocessing`` child, which re-imports the parent's main module and
-with it casadi), while the tiny case happened to pass. So :func:`solve_minlp` runs SCIP in a fresh interpreter
-(``python -c``) that imports this module only; this module imports neither casadi nor the NLP. A child that
-dies anyway is an outcome (status ``error``, the reason in the report), not an exception.
+**SCIP in a process of its own.** On Beijing states SCIP aborted with heap corruption (``free(): invalid pointer``,
+``corrupted size vs. prev_size``, ``munmap_chunk(): invalid pointer``) right after its root LP, on all three
+states measured, both beside casadi (whose Ipopt is a second copy of the Ipopt inside SCIP's library) and in a
+child that never loaded casadi; the cause is not found (docs/evaluation.md). So :func:`solve_minlp` runs SCIP in
+a fresh interpreter (``python -c``) that imports this module only, and a child that dies is an outcome (status
+``error``, the reason in the report), not the end of an evaluation. This module imports neither casadi nor the NLP.
 
 This is the only module that imports pyscipopt (the optional extra ``minlp``).
 """
