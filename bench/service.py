@@ -75,7 +75,7 @@ def main() -> int:
                 state = plant.state(args.horizon)
                 body = state_to_body(net, state)
                 t = time.perf_counter()
-                r = client.post("/reschedule", json=body)
+                r = client.post("/reschedule", json=body, params={"internals": "true"})  # integers for the cold LP
                 latency = time.perf_counter() - t
                 ans = r.json()
                 if r.status_code != 200 or ans["status"] != "ok":

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import json
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from starlette.middleware.gzip import GZipMiddleware
 
-from service.api import problems
+from service.api import docs, problems
 from service.api.codec import state_to_body
 from service.api.middleware import BodyLimit
 from service.api.routes import router
 from service.api.runtime import Runtime
+from service.api.schemas import Problem, RescheduleDecisionResponse, RescheduleResponse
 from service.api.version import API_VERSION
 from service.control.ensemble import Predictor
 from service.mpc.episode import EpisodeSpec
@@ -19,7 +23,14 @@ from service.mpc.plant import Plant
 from service.settings import Settings, load_settings
 
 DESCRIPTION = """Real-time train rescheduling (learning-based MPC). POST the network state every control step;
-the answer is the rescheduled window and the decision to apply now. See docs/service.md."""
+the answer is the rescheduled window and the decision to apply now (`?view=decision`: the decision alone).
+Answers of 1 KB or more are gzip-compressed for clients that accept it. Errors are `application/problem+json`;
+`GET /problems/{slug}` describes each type. See docs/service.md."""
+GZIP_MIN_BYTES = 1024
+# zlib's default level: on the full Beijing answer (367 kB) level 6 gives 55 kB in 18 ms, level 9 54 kB in 52 ms,
+# level 1 67 kB in 5 ms (one run on the shared 2-core VM, /tmp measurement in docs/service.md).
+GZIP_LEVEL = 6
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def create_app(settings: Settings | None = None, predictor: Predictor | None = None) -> FastAPI:
@@ -37,15 +48,24 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
         finally:
             rt.close()
 
-    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan, docs_url=None,
+                  redoc_url=None)
     problems.install(app)
     app.include_router(router)
+    docs.install(app)
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
 
     def openapi():
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
             schema["info"]["x-api-version"] = API_VERSION
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            for model in (Problem, RescheduleResponse, RescheduleDecisionResponse):
+                doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+                components.update(doc.pop("$defs", {}))
+                components[model.__name__] = doc
+            _answer_example(schema)
             rt = getattr(app.state, "runtime", None)
             if rt is not None:
                 spec = EpisodeSpec.draw(rt.network, 0)
@@ -57,3 +77,15 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
 
     app.openapi = openapi
     return app
+
+
+def _answer_example(schema: dict) -> None:
+    """The shipped decision-view answer (examples/, made by examples/generate.py) as the 200 example of POST
+    /reschedule, when the repository's examples are there (they are not in an installed wheel)."""
+    path = EXAMPLES / "reschedule-decision-answer.json"
+    if not path.is_file():
+        return
+    example = json.loads(path.read_text())
+    content = schema["paths"]["/reschedule"]["post"]["responses"]["200"]["content"]["application/json"]
+    content["examples"] = {"decision": {"summary": "view=decision, Beijing (examples/reschedule-decision-answer.json)",
+                                        "value": example}}

@@ -12,12 +12,12 @@ from datetime import date
 import numpy as np
 
 from service.api.problems import ProblemError
-from service.api.schemas import RescheduleRequest
+from service.api.schemas import NetworkOut, RescheduleRequest
 from service.api.version import API_VERSION
 from service.control.controller import ControlResult
 from service.errors import StateError
 from service.mpc.state import HISTORY, Decision, Integers, LineState, MpcState, validate_state
-from service.network.case import Network, _parse_hhmm
+from service.network.case import Network
 from service.network.demand import Demand
 
 PAIRS = ("departure", "arrival", "running", "units", "boarded", "arrived", "transferred", "planned_arrival")
@@ -117,6 +117,32 @@ def to_state(network: Network, req: RescheduleRequest, horizon: int, expected: D
     return state
 
 
+def network_body(network: Network, horizon: int) -> NetworkOut:
+    """The ``GET /network`` body: what a client needs to build requests and read answers."""
+    N, ops, tt = horizon, network.operations, network.timetable
+    lines = []
+    for ln in network.lines:
+        P = ln.platforms
+        lines.append({
+            "code": ln.code, "name": ln.name,
+            "stations": [{"code": c, "name": n} for c, n in zip(ln.station_codes, ln.station_names)],
+            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
+            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
+            "return_lag": list(ln.return_lag),
+            "shapes": {f: [P, HISTORY] for f in PAIRS} | {"waiting": [P], "rates": [P, N + 1], "depot": []},
+        })
+    return NetworkOut.model_validate({
+        "api_version": API_VERSION, "name": network.name, "digest": network.digest, "horizon": N, "history": HISTORY,
+        "time_origin": tt.time_origin, "time_zone": tt.time_zone, "lines": lines,
+        "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
+                      "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin,
+                      "time_zone": tt.time_zone},
+        "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
+        "transfers": [{"line": network.lines[t.line].code, "platform": t.platform,
+                       "from_line": network.lines[t.src_line].code, "from_platform": t.src_platform}
+                      for t in network.transfers]})
+
+
 def state_to_body(network: Network, state: MpcState, request_id: str | None = None, rates: bool = True,
                   service_day: date | None = None) -> dict:
     """The request body of a domain state (the dispatch simulator and the shipped example use this)."""
@@ -158,31 +184,47 @@ def decision_from_body(network: Network, body: dict) -> Decision:
 
 # ------------------------------------------------------------------------------------------------ responses
 
+TIME_DECIMALS = 6  # times and durations in answers are rounded to 1 us (see round_times)
+
+
+def round_times(a) -> list:
+    """Seconds rounded to ``TIME_DECIMALS`` (1 us) as nested lists.
+
+    The LP's values carry noise far below a second (``8639.999999999``). A microsecond is ten times finer than
+    the checker's tolerance (1e-5 s) and close to HiGHS's feasibility tolerance, so a schedule that holds its
+    headways, dwells and running-time band before rounding still holds them within that tolerance after it.
+    """
+    return np.round(np.asarray(a, float), TIME_DECIMALS).tolist()
+
 
 def iso_times(network: Network, day: date, seconds: np.ndarray) -> list:
-    """Local ISO 8601 times (to the second) of ``seconds`` from the case's time origin on ``day``."""
-    origin = _parse_hhmm(network.timetable.time_origin, "timetable.time_origin")
-    base = np.datetime64(day.isoformat(), "s") + np.timedelta64(origin, "s")
-    t = base + np.rint(np.asarray(seconds, float)).astype("timedelta64[s]")
-    return np.datetime_as_string(t, unit="s").tolist()
+    """ISO 8601 local times (to the second, with UTC offset) of ``seconds`` from the time origin on ``day``."""
+    return network.clock.iso(day, seconds)
 
 
-def _r(a: np.ndarray) -> list:
-    """Full float precision: a client applying rounded times could break a headway by the rounding."""
-    return np.asarray(a, float).tolist()
+def trip_ids(code: str, services: np.ndarray) -> list:
+    """Trip ids ``<line>-<global service, 4 digits>`` (``LC-0123``) of an array of global service indices.
+
+    The global service index is the same physical run on every platform it serves and does not depend on the
+    window, so the id names one train's trip across requests and platforms.
+    """
+    j = np.asarray(services, dtype=np.int64)
+    return np.char.add(f"{code}-", np.char.zfill(j.astype(str), 4)).tolist()
 
 
 def response_body(network: Network, state: MpcState, cr: ControlResult, schedule_id: str, request_id: str | None,
                   day: date, ensemble_size: int, timings: dict) -> dict:
-    """The response body of a control result (``timings`` in s per stage)."""
+    """The stored answer of a control result (``timings`` in s per stage): the full view with the solver's
+    integers (``free_units``, ``order``), from which :mod:`service.api.views` renders what a client asked for."""
     state_time = float(max(np.asarray(ls.departure).max() for ls in state.lines))
     attempts = [{"source": a.source, "status": a.status, "time_s": round(a.time, 6), "iterations": a.iterations,
                  "objective": a.objective} for a in cr.attempts]
     body = {
         "api_version": API_VERSION, "schedule_id": schedule_id, "request_id": request_id,
         "status": cr.outcome.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
-        "state_time": state_time, "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
-        "service_day": day.isoformat(), "objective": cr.objective, "model_version": cr.model_version,
+        "state_time": round(state_time, TIME_DECIMALS), "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
+        "service_day": day.isoformat(), "time_zone": network.timetable.time_zone,
+        "objective": cr.objective, "model_version": cr.model_version,
         "provenance": {"source": cr.source, "rank": cr.rank, "networks_tried": cr.networks_tried,
                        "ensemble_size": ensemble_size, "attempts": attempts, "model_version": cr.model_version},
         "timings": {k: None if v is None else round(float(v), 6) for k, v in timings.items()},
@@ -191,16 +233,24 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
     if cr.result is None or cr.result.lines is None:
         return body
     dec = cr.decision()
-    body["decision"] = {"lines": [
-        {"line": ln.code, "departure": _r(dec.departure[m]), "departure_iso": iso_times(network, day, dec.departure[m]),
-         "arrival": _r(dec.arrival[m]), "running": _r(dec.running[m]), "units": int(dec.units[m])}
-        for m, ln in enumerate(network.lines)]}
-    body["schedule"] = {"lines": [
-        {"line": ln.code, "first_service": np.asarray(sch.first).astype(int).tolist(),
-         "departure": _r(sch.departure), "arrival": _r(sch.arrival),
-         "departure_iso": iso_times(network, day, sch.departure), "arrival_iso": iso_times(network, day, sch.arrival),
-         "units": np.asarray(sch.units).astype(int).tolist(),
-         "free_units": np.asarray(cr.result.integers.units[m]).astype(int).tolist(),
-         "order": np.asarray(cr.result.integers.order[m]).astype(int).tolist()}
-        for m, (ln, sch) in enumerate(zip(network.lines, cr.result.lines))]}
+    decision, schedule = [], []
+    for m, (ln, sch) in enumerate(zip(network.lines, cr.result.lines)):
+        first = np.asarray(sch.first).astype(np.int64)  # [P] global service of local 0
+        N = np.asarray(sch.departure).shape[1]
+        units = np.asarray(sch.units).astype(int)
+        decision.append({
+            "line": ln.code, "trip": trip_ids(ln.code, first + HISTORY),
+            "departure": round_times(dec.departure[m]), "departure_iso": iso_times(network, day, dec.departure[m]),
+            "arrival": round_times(dec.arrival[m]), "running": round_times(dec.running[m]),
+            "units": int(dec.units[m]), "trip_units": units[:, HISTORY].tolist()})
+        schedule.append({
+            "line": ln.code, "first_service": first.tolist(),
+            "trip": trip_ids(ln.code, first[:, None] + np.arange(N)[None, :]),
+            "departure": round_times(sch.departure), "arrival": round_times(sch.arrival),
+            "departure_iso": iso_times(network, day, sch.departure), "arrival_iso": iso_times(network, day, sch.arrival),
+            "units": units.tolist(),
+            "free_units": np.asarray(cr.result.integers.units[m]).astype(int).tolist(),
+            "order": np.asarray(cr.result.integers.order[m]).astype(int).tolist()})
+    body["decision"] = {"lines": decision}
+    body["schedule"] = {"lines": schedule}
     return body

@@ -5,7 +5,8 @@ from __future__ import annotations
 import hmac
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Security
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
 from service.api.problems import ProblemError
 from service.api.runtime import Runtime
@@ -24,19 +25,27 @@ RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def _given_key(request: Request) -> str | None:
-    key = request.headers.get("x-api-key")
-    if key is None:
-        auth = request.headers.get("authorization", "")
-        if auth[:7].lower() == "bearer ":
-            key = auth[7:].strip()
-    return key
+# The two ways to send the key, declared so that the OpenAPI document lists them as alternative security schemes.
+# auto_error=False: the check below decides (a key is needed only when one is configured) and answers 401 itself.
+api_key_header = APIKeyHeader(name="X-API-Key", scheme_name="ApiKey", auto_error=False,
+                              description="the service's key (RESCHED_API_KEY); required on POST when set, on GET "
+                                          "when RESCHED_PROTECT_READS is also set")
+bearer = HTTPBearer(scheme_name="Bearer", auto_error=False,
+                    description="the same key as `Authorization: Bearer <key>` (used when X-API-Key is absent)")
+ApiKey = Annotated[str | None, Security(api_key_header)]
+BearerKey = Annotated[HTTPAuthorizationCredentials | None, Security(bearer)]
 
 
-def _check(request: Request, settings: Settings) -> None:
+def _given_key(header: str | None, token: HTTPAuthorizationCredentials | None) -> str | None:
+    if header is not None:
+        return header
+    return token.credentials.strip() if token is not None else None
+
+
+def _check(settings: Settings, header: str | None, token: HTTPAuthorizationCredentials | None) -> None:
     if settings.api_key is None:
         return
-    given = _given_key(request)
+    given = _given_key(header, token)
     expected = settings.api_key.get_secret_value().encode()
     # compare_digest on bytes of possibly different length still takes time independent of where they differ
     if given is None or not hmac.compare_digest(given.encode("utf-8", "replace"), expected):
@@ -45,15 +54,15 @@ def _check(request: Request, settings: Settings) -> None:
                            {"WWW-Authenticate": 'Bearer realm="resched"'})
 
 
-def require_key(request: Request, settings: SettingsDep) -> None:
+def require_key(settings: SettingsDep, header: ApiKey, token: BearerKey) -> None:
     """Writes: the API key when one is configured."""
-    _check(request, settings)
+    _check(settings, header, token)
 
 
-def require_key_for_reads(request: Request, settings: SettingsDep) -> None:
+def require_key_for_reads(settings: SettingsDep, header: ApiKey, token: BearerKey) -> None:
     """Reads: the API key only when ``protect_reads`` is set."""
     if settings.protect_reads:
-        _check(request, settings)
+        _check(settings, header, token)
 
 
 WriteAuth = Depends(require_key)

@@ -1,24 +1,15 @@
 """Problem details (RFC 9457): every error the API returns is ``application/problem+json`` with a stable ``type``.
 
-    type (stable, relative URI)      status  outcome       when
-    /problems/invalid-request        422     invalid       the body is not JSON or does not match the schema
-    /problems/invalid-state          422     invalid       the state does not fit the network (shape, sign, order)
-    /problems/unauthorized           401     unauthorized  API key missing or wrong
-    /problems/request-id-conflict    409     conflict      a request_id reused with a different body
-    /problems/overloaded             429     overloaded    more control calls in flight than the concurrency limit
-    /problems/too-large              413     too_large     the body exceeds the size limit
-    /problems/not-ready              503     error         models not loaded and warmed yet, or the database is down
-    /problems/storage-unavailable    503     error         the decision could not be stored (it is not served)
-    /problems/not-found              404     -             no such schedule or path
-    /problems/method-not-allowed     405     -
-    /problems/internal-error         500     error         a bug; the body carries no internals
-
-``outcome`` is the label of ``resched_requests_total`` for POST /reschedule.
+The types are data (:data:`TYPES`): each ``type`` URI ``/problems/<slug>`` dereferences (``GET /problems/<slug>``
+describes it), and the OpenAPI document declares the :class:`~service.api.schemas.Problem` body for each
+status an operation can answer. ``counted_as`` is the outcome label of ``resched_requests_total`` for
+POST /reschedule.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from typing import Any
 
 from fastapi import Request
@@ -31,6 +22,66 @@ from service.observability import metrics
 
 MEDIA_TYPE = "application/problem+json"
 RESCHEDULE_PATH = "/reschedule"
+MAX_JSON_DEPTH = 8  # the request body nests 5 deep (body > lines > line > rates > row); deeper is refused (422)
+
+
+@dataclass(frozen=True)
+class ProblemKind:
+    status: int
+    title: str
+    description: str
+    counted_as: str | None
+
+
+TYPES: dict[str, ProblemKind] = {
+    "invalid-request": ProblemKind(422, "The request does not match the schema", (
+        "The body is not valid UTF-8 JSON, nests deeper than " f"{MAX_JSON_DEPTH}" " levels, or does not match the "
+        "schema: a wrong type (strict: a number sent as a string or a boolean for a number is refused), NaN or "
+        "Infinity, a value out of range, an unknown or missing field. `errors` names each field."), "invalid"),
+    "invalid-state": ProblemKind(422, "The state does not fit the network", (
+        "The body is well-formed but the state contradicts the network or the model's constraints: shapes, an "
+        "unknown or missing line, the horizon, times out of order, units outside the range at a platform, "
+        "passengers above capacity, dwells, running times or arrivals that break the operating rules, an s0 "
+        "outside the day, history times of another window. `errors` names field, line and index of each."),
+        "invalid"),
+    "unauthorized": ProblemKind(401, "API key missing or wrong", (
+        "RESCHED_API_KEY is set and the request carries no key or a wrong one. Send it as `X-API-Key: <key>` or "
+        "`Authorization: Bearer <key>`."), "unauthorized"),
+    "request-id-conflict": ProblemKind(409, "request_id already used with a different body", (
+        "A request_id identifies one body: the same id with the same body replays the stored answer; with a "
+        "different body it is refused. Use a new id for a new state."), "conflict"),
+    "too-large": ProblemKind(413, "Request body too large", (
+        "The body (declared Content-Length or streamed) exceeds RESCHED_MAX_BODY_BYTES."), "too_large"),
+    "overloaded": ProblemKind(429, "Too many requests in flight", (
+        "RESCHED_MAX_CONCURRENCY control calls are running; retry after the Retry-After header's seconds."),
+        "overloaded"),
+    "not-ready": ProblemKind(503, "The service is not ready", (
+        "The models are still loading or warming, or they failed to load (GET /models says why). Poll "
+        "GET /readyz."), "error"),
+    "storage-unavailable": ProblemKind(503, "The database is not available", (
+        "The decision could not be stored, so it is not served (every answer is stored before it is sent). "
+        "Retry."), "error"),
+    "not-found": ProblemKind(404, "Not found", "No such schedule, problem type or path.", None),
+    "method-not-allowed": ProblemKind(405, "Method not allowed", "The path exists but not with this method.",
+                                      None),
+    "bad-request": ProblemKind(400, "Bad request", "The request could not be read as HTTP (e.g. a malformed "
+                               "header).", None),
+    "http-error": ProblemKind(400, "HTTP error", "Another refusal at the HTTP level; the status says which.",
+                              None),
+    "internal-error": ProblemKind(500, "Internal error", (
+        "A bug in the service; the body carries no internals and the error is logged. The tests fuzz the "
+        "endpoint so that no input reaches this."), "error"),
+}
+
+
+def responses(*statuses: int) -> dict:
+    """OpenAPI ``responses`` entries: a problem+json :class:`Problem` body for each status (and 500 always)."""
+    out = {}
+    for status in sorted(set(statuses) | {500}):
+        slugs = [slug for slug, k in TYPES.items() if k.status == status]
+        out[status] = {"description": "; ".join(f"/problems/{slug}: {TYPES[slug].title}" for slug in slugs),
+                       "content": {MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
+    return out
 
 
 class ProblemError(Exception):
@@ -101,8 +152,8 @@ async def _validation(request: Request, exc: RequestValidationError) -> JSONResp
 
 
 async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-    slug = {404: "not-found", 405: "method-not-allowed"}.get(exc.status_code, f"http-{exc.status_code}")
-    return problem_response(exc.status_code, slug, str(exc.detail), str(exc.detail), request.url.path,
+    slug = {404: "not-found", 405: "method-not-allowed", 400: "bad-request"}.get(exc.status_code, "http-error")
+    return problem_response(exc.status_code, slug, TYPES[slug].title, str(exc.detail), request.url.path,
                             getattr(exc, "headers", None))
 
 

@@ -59,7 +59,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     timings = dict(cr.timings)
     timings["reduce"] = timings.get("reduce", 0.0) + t_state
     schedule_id = uuid.uuid4().hex
-    day = req.service_day or received_at.date()
+    day = req.service_day or rt.network.clock.service_day(received_at)
     response = response_body(rt.network, state, cr, schedule_id, req.request_id, day, len(rt.ensemble),
                              timings | {"persist": None, "total": None})
     t_p = time.perf_counter()

@@ -6,25 +6,36 @@ import asyncio
 import re
 from datetime import datetime, timezone
 
-from fastapi import APIRouter, Depends, Request
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
+from service.api.codec import network_body
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
-from service.api.problems import MEDIA_TYPE, ProblemError
+from service.api.problems import TYPES, ProblemError, responses
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
-from service.api.schemas import RescheduleRequest, RescheduleResponse
+from service.api.schemas import Health, ModelsOut, NetworkOut, ProblemType, Readiness, RescheduleRequest
+from service.api.strict import StrictJSONRoute
 from service.api.svg import diagram
 from service.api.version import API_VERSION
+from service.api.views import View, render
 from service.control.controller import Outcome
-from service.mpc.state import HISTORY
 from service.observability import metrics
 
-router = APIRouter()
+router = APIRouter(route_class=StrictJSONRoute)
 ID = re.compile(r"^[0-9a-f]{32}$")
-PROBLEM = {"content": {MEDIA_TYPE: {}}, "description": "problem details (RFC 9457)"}
+ViewQuery = Annotated[View, Query(description="full (default): the decision and the whole window; decision: only "
+                                              "what to apply now, the provenance and the ids")]
+InternalsQuery = Annotated[bool, Query(description="add the solver's integers (free_units, order) to the schedule")]
+ANSWER = {"description": "a schedule (status ok), or none with the reason (status infeasible or budget_exhausted); "
+                         "the body of the view asked for",
+          "content": {"application/json": {"schema": {"anyOf": [
+              {"$ref": "#/components/schemas/RescheduleResponse"},
+              {"$ref": "#/components/schemas/RescheduleDecisionResponse"}]}}}}
 
 
 def _not_ready(rt: Runtime) -> ProblemError:
@@ -42,11 +53,15 @@ def admit(rt: RuntimeDep) -> None:
 
 
 @router.post("/reschedule", dependencies=[WriteAuth, Depends(admit)], response_model=None, tags=["control"],
-             responses={200: {"model": RescheduleResponse, "description": "a schedule (status ok), or none with the "
-                              "reason (status infeasible or budget_exhausted)"},
-                        401: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM, 429: PROBLEM, 503: PROBLEM})
-async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONResponse:
-    """Reschedule the network from this state: the decision to apply now and the whole window."""
+             operation_id="reschedule", response_class=FastJSONResponse,
+             responses={200: ANSWER} | responses(401, 409, 413, 422, 429, 503))
+async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, view: ViewQuery = View.FULL,
+                          internals: InternalsQuery = False) -> FastJSONResponse:
+    """Reschedule the network from this state: the decision to apply now and the whole window.
+
+    Every answer is stored before it is sent (``GET /schedules/{id}``); an answer of 1 KB or more is gzip-compressed
+    when the client sends ``Accept-Encoding: gzip``.
+    """
     if rt.state != ModelState.READY or rt.controller is None:
         raise _not_ready(rt)
     admit(rt)
@@ -65,7 +80,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONRes
             except RuntimeError:  # shutting down
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
-    return FastJSONResponse(body, background=task)
+    return FastJSONResponse(render(body, view, internals), background=task)
 
 
 def _stored(rt: Runtime, schedule_id: str) -> dict:
@@ -76,64 +91,62 @@ def _stored(rt: Runtime, schedule_id: str) -> dict:
 
 
 @router.get("/schedules/{schedule_id}", dependencies=[ReadAuth], response_model=None, tags=["control"],
-            responses={200: {"model": RescheduleResponse}, 404: PROBLEM})
-def get_schedule(schedule_id: str, rt: RuntimeDep) -> FastJSONResponse:
+            operation_id="getSchedule", response_class=FastJSONResponse,
+            responses={200: ANSWER} | responses(401, 404))
+def get_schedule(schedule_id: str, rt: RuntimeDep, view: ViewQuery = View.FULL,
+                 internals: InternalsQuery = False) -> FastJSONResponse:
     """A stored answer, as it was served (timings of persist and total are null in the stored copy)."""
-    return FastJSONResponse(_stored(rt, schedule_id))
+    return FastJSONResponse(render(_stored(rt, schedule_id), view, internals))
 
 
 @router.get("/schedules/{schedule_id}/diagram.svg", dependencies=[ReadAuth], tags=["control"],
-            response_class=Response, responses={200: {"content": {"image/svg+xml": {}}}, 404: PROBLEM})
+            operation_id="getScheduleDiagram", response_class=Response,
+            responses={200: {"content": {"image/svg+xml": {}}, "description": "the diagram"}} | responses(401, 404))
 def get_diagram(schedule_id: str, rt: RuntimeDep) -> Response:
     """Time-distance diagram of a stored schedule."""
     body = _stored(rt, schedule_id)
     return Response(diagram(rt.network, body), media_type="image/svg+xml")
 
 
-@router.get("/network", dependencies=[ReadAuth], tags=["reference"])
-def get_network(rt: RuntimeDep) -> dict:
-    """The case: lines, stations, platforms, N_p and the array shapes a client must send."""
-    net, N = rt.network, rt.settings.horizon
-    ops, tt = net.operations, net.timetable
-    lines = []
-    for ln in net.lines:
-        P = ln.platforms
-        lines.append({
-            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
-                                                           zip(ln.station_codes, ln.station_names)],
-            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
-            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
-            "return_lag": list(ln.return_lag),
-            "shapes": {f: [P, HISTORY] for f in ("departure", "arrival", "running", "units", "boarded", "arrived",
-                                                  "transferred", "planned_arrival")}
-                      | {"waiting": [P], "rates": [P, N + 1], "depot": []},
-        })
-    return {"api_version": API_VERSION, "name": net.name, "digest": net.digest, "horizon": N, "history": HISTORY,
-            "lines": lines,
-            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
-                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
-            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
-            "transfers": [{"line": net.lines[t.line].code, "platform": t.platform,
-                           "from_line": net.lines[t.src_line].code, "from_platform": t.src_platform}
-                          for t in net.transfers]}
+@router.get("/network", dependencies=[ReadAuth], tags=["reference"], operation_id="getNetwork",
+            response_model=NetworkOut, responses=responses(401))
+def get_network(rt: RuntimeDep) -> NetworkOut:
+    """The case: lines, stations, platforms, N_p, the clock (time_origin, time_zone) and the array shapes a client
+    must send."""
+    return network_body(rt.network, rt.settings.horizon)
 
 
-@router.get("/models", dependencies=[ReadAuth], tags=["reference"])
-def get_models(rt: RuntimeDep) -> dict:
+@router.get("/models", dependencies=[ReadAuth], tags=["reference"], operation_id="getModels",
+            response_model=ModelsOut, responses=responses(401))
+def get_models(rt: RuntimeDep) -> ModelsOut:
     """The ensemble: lifecycle state, version, size and manifest. Size 0: every request uses the fallback ladder."""
     ens = rt.ensemble
-    return {"api_version": API_VERSION, "state": rt.state.value, "error": rt.error, "version": ens.version,
-            "size": len(ens), "empty": len(ens) == 0, "reason": getattr(ens, "reason", None),
-            "models_dir": str(rt.settings.models_dir), "manifest": ens.manifest}
+    return ModelsOut(api_version=API_VERSION, state=rt.state.value, error=rt.error, version=ens.version,
+                     size=len(ens), empty=len(ens) == 0, reason=getattr(ens, "reason", None),
+                     models_dir=str(rt.settings.models_dir), manifest=ens.manifest)
 
 
-@router.get("/healthz", tags=["operations"])
-def healthz() -> dict:
+@router.get("/problems/{slug}", tags=["reference"], operation_id="getProblemType", response_model=ProblemType,
+            responses=responses(404))
+def get_problem_type(slug: str) -> ProblemType:
+    """What a problem ``type`` (``/problems/<slug>``) means, when it is answered and how it is counted."""
+    kind = TYPES.get(slug)
+    if kind is None:
+        raise ProblemError(404, "not-found", "No such problem type",
+                           f"no problem type {slug!r}; the types are {sorted(TYPES)}")
+    return ProblemType(type=f"/problems/{slug}", title=kind.title, status=kind.status, description=kind.description,
+                       counted_as=kind.counted_as)
+
+
+@router.get("/healthz", tags=["operations"], operation_id="healthz", response_model=Health, responses=responses())
+def healthz() -> Health:
     """The process is alive (says nothing about models or the database)."""
-    return {"api_version": API_VERSION, "status": "alive"}
+    return Health(api_version=API_VERSION, status="alive")
 
 
-@router.get("/readyz", tags=["operations"], responses={503: {"description": "not ready"}})
+@router.get("/readyz", tags=["operations"], operation_id="readyz", response_model=Readiness,
+            responses={503: {"description": "not ready (the same body, ready false)", "model": Readiness}}
+            | responses())
 def readyz(rt: RuntimeDep) -> JSONResponse:
     """Ready: models loaded and warmed by one real solve, and the database reachable."""
     db = rt.db_ok()
@@ -143,7 +156,8 @@ def readyz(rt: RuntimeDep) -> JSONResponse:
                          "error": rt.error}, status_code=200 if ok else 503)
 
 
-@router.get("/metrics", tags=["operations"], response_class=Response)
+@router.get("/metrics", tags=["operations"], operation_id="metrics", response_class=Response,
+            responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format"}} | responses())
 def get_metrics(request: Request) -> Response:
     """Prometheus text exposition."""
     data, ctype = metrics.exposition()

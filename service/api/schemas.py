@@ -9,7 +9,7 @@ origin (``GET /network``: ``timetable.time_origin``), passengers in passengers, 
 from __future__ import annotations
 
 from datetime import date
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -24,6 +24,11 @@ Rate = Annotated[float, Field(ge=0, le=MAX_RATE, allow_inf_nan=False)]
 Units = Annotated[int, Field(ge=0, le=64)]
 
 
+# Strict types: a number sent as a string ("35") or a boolean sent for a number is refused (422), not coerced.
+# Integers are accepted for floats. Dates come as JSON strings, so service_day alone is parsed laxly.
+STRICT = ConfigDict(extra="forbid", strict=True)
+
+
 def _pair(t):
     return Annotated[list[t], Field(min_length=2, max_length=2)]
 
@@ -31,7 +36,7 @@ def _pair(t):
 class LineStateIn(BaseModel):
     """One line at the window start: the two history services at every platform, waiting passengers, forecast."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     line: str = Field(description="line code as in GET /network (e.g. LC, L13, L8)", max_length=32)
     departure: list[_pair(Time)] = Field(
@@ -61,7 +66,7 @@ class LineStateIn(BaseModel):
 class RescheduleRequest(BaseModel):
     """The network state at one control step (every line) and optional idempotency key and service day."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     request_id: str | None = Field(
         None, min_length=1, max_length=128, pattern=r"^[A-Za-z0-9._:\-]+$",
@@ -70,16 +75,30 @@ class RescheduleRequest(BaseModel):
     s0: int = Field(ge=0, le=100_000, description="global service index of local service 0 at platform 0 of every line")
     horizon: int | None = Field(None, description="N, services per platform in the window; must equal the server's "
                                                   "(GET /network: horizon); absent: the server's")
-    service_day: date | None = Field(None, description="date of the service day for the ISO times in the answer; "
-                                                       "absent: the UTC date the request is received")
+    service_day: Annotated[date | None, Field(strict=False)] = Field(
+        None, description="the service day (YYYY-MM-DD) of the ISO times in the answer; absent: the service day in "
+                          "the case's time zone when the request is received (a day starts at time_origin local "
+                          "time, so 02:00 belongs to the previous day)")
     lines: list[LineStateIn] = Field(min_length=1, max_length=64,
                                      description="one entry per line of the network, any order, each once")
 
 
 # ------------------------------------------------------------------------------------------------ responses
+# Answers are rendered by orjson from plain dicts (speed); these models are their contract: the OpenAPI document
+# shows them and the tests validate every answer against them (``extra="forbid"`` catches an undocumented key).
 
 
-class AttemptOut(BaseModel):
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+Iso = Annotated[str, Field(description="ISO 8601 local time of the case's zone with UTC offset, to the second",
+                           examples=["2026-12-16T06:36:00+08:00"])]
+TripId = Annotated[str, Field(description="trip id: line code and global service number, e.g. LC-0123; the same "
+                                          "physical run on every platform and in every answer", examples=["LC-0037"])]
+
+
+class AttemptOut(_Out):
     source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
@@ -87,7 +106,7 @@ class AttemptOut(BaseModel):
     objective: float | None = Field(description="objective of a feasible attempt (linear cost index)")
 
 
-class Provenance(BaseModel):
+class Provenance(_Out):
     source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>; null without a schedule")
     rank: int | None = Field(description="rank of the winning ensemble member, null for a fallback")
     networks_tried: int = Field(description="ensemble members whose LP was solved")
@@ -96,7 +115,7 @@ class Provenance(BaseModel):
     model_version: str
 
 
-class Timings(BaseModel):
+class Timings(_Out):
     reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
     infer: float = Field(description="ensemble inference (s)")
     solve: float = Field(description="every LP/MILP attempt (s)")
@@ -104,52 +123,176 @@ class Timings(BaseModel):
     total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")
 
 
-class LineDecision(BaseModel):
+class LineDecision(_Out):
     line: str
-    departure: list[float] = Field(description="departure of the new service to apply now (s); axes [P]")
-    departure_iso: list[str] = Field(description="the same as local ISO 8601 times of the service day; axes [P]")
+    trip: list[TripId] = Field(description="the trip leaving each platform now (local service 2); axes [P]")
+    departure: list[float] = Field(description="departure of that trip from platform p (s from the time origin, "
+                                               "rounded to 1 us); axes [P]")
+    departure_iso: list[Iso] = Field(description="the same as local ISO 8601 times with UTC offset; axes [P]")
     arrival: list[float] = Field(description="arrival (s); axes [P]")
     running: list[float] = Field(description="running time to p+1 (s); axes [P]")
-    units: int = Field(description="composition of the new service leaving platform 0 (units)")
+    units: int = Field(description="composition of the new trip leaving platform 0 (units)")
+    trip_units: list[int] = Field(description="composition of the trip leaving each platform (units); axes [P]")
 
 
-class LineScheduleOut(BaseModel):
+class LineScheduleOut(_Out):
     line: str
     first_service: list[int] = Field(description="global service index of local service 0 per platform; axes [P]")
-    departure: list[list[float]] = Field(description="rescheduled departures (s); axes [P, N]")
+    trip: list[list[TripId]] = Field(description="trip id of the run serving (p, k); axes [P, N]")
+    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1 us); axes [P, N]")
     arrival: list[list[float]] = Field(description="rescheduled arrivals (s); axes [P, N]")
-    departure_iso: list[list[str]] = Field(description="departures as local ISO times; axes [P, N]")
-    arrival_iso: list[list[str]] = Field(description="arrivals as local ISO times; axes [P, N]")
+    departure_iso: list[list[Iso]] = Field(description="departures as local ISO times with offset; axes [P, N]")
+    arrival_iso: list[list[Iso]] = Field(description="arrivals as local ISO times with offset; axes [P, N]")
     units: list[list[int]] = Field(description="composition of the run serving (p, k) (units); axes [P, N]")
-    free_units: list[int] = Field(description="origin composition of the free services k = 2..N-1 (units); axes [N-2]")
-    order: list[list[int]] = Field(description="train-order bits of the depot-return candidates (earliest run "
-                                               "first) of the free services; axes [N-2, C]")
+    free_units: list[int] | None = Field(None, description="internals=true only: origin composition of the free "
+                                                           "services k = 2..N-1 (units); axes [N-2]")
+    order: list[list[int]] | None = Field(None, description="internals=true only: train-order bits of the "
+                                                            "depot-return candidates (earliest run first) of the "
+                                                            "free services; axes [N-2, C]")
 
 
-class Decision(BaseModel):
+class Decision(_Out):
     lines: list[LineDecision]
 
 
-class Schedule(BaseModel):
+class Schedule(_Out):
     lines: list[LineScheduleOut]
 
 
-class RescheduleResponse(BaseModel):
+class RescheduleDecisionResponse(_Out):
+    """``view=decision``: what to apply now, the provenance and the ids (no ``schedule``)."""
+
     api_version: str
+    view: Literal["decision", "full"] = Field(description="the view of this answer (query parameter view)")
     schedule_id: str
     request_id: str | None
-    status: str = Field(description="ok (a schedule), infeasible (no schedule satisfies the constraints) or "
-                                    "budget_exhausted (none found within the time budget)")
+    status: Literal["ok", "infeasible", "budget_exhausted"] = Field(
+        description="ok (a schedule), infeasible (no schedule satisfies the constraints) or budget_exhausted "
+                    "(none found within the time budget)")
     reason: str | None = Field(description="why there is no schedule; null when status is ok")
     s0: int
     horizon: int
     state_time: float = Field(description="latest history departure of the state (s from the time origin)")
-    state_time_iso: str
-    service_day: date
+    state_time_iso: Iso
+    service_day: date = Field(description="the service day of the ISO times (starts at time_origin local time)")
+    time_zone: str = Field(description="IANA zone of the ISO times (GET /network: timetable.time_zone)")
     objective: float | None = Field(description="linear cost index of the schedule (the MPC objective)")
     model_version: str
     provenance: Provenance
     timings: Timings
     decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
-    schedule: Schedule | None = Field(description="the whole rescheduled window")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")
+
+
+class RescheduleResponse(RescheduleDecisionResponse):
+    """``view=full`` (default): the decision and the whole rescheduled window."""
+
+    schedule: Schedule | None = Field(description="the whole rescheduled window")
+
+
+class FieldError(_Out):
+    field: str = Field(description="where, e.g. lines[0] (LC).boarded[3][1]")
+    message: str
+    line: str | None = Field(None, description="line code, when the error is in one line")
+    line_index: int | None = Field(None, description="position of the line in the request's lines")
+    name: str | None = Field(None, description="the field's name inside the line")
+    index: list[int] | None = Field(None, description="array index inside the field")
+
+
+class Problem(_Out):
+    """A problem document (RFC 9457, application/problem+json)."""
+
+    type: str = Field(description="stable URI reference of the problem type; GET it for a description",
+                      examples=["/problems/invalid-state"])
+    title: str
+    status: int
+    detail: str
+    instance: str | None = Field(None, description="the path of the request")
+    api_version: str
+    errors: list[FieldError] | None = Field(None, description="one entry per bad field (validation problems)")
+
+
+class ProblemType(_Out):
+    """What ``GET /problems/{slug}`` answers: the meaning of a problem type."""
+
+    type: str
+    title: str
+    status: int
+    description: str
+    counted_as: str | None = Field(description="outcome label of resched_requests_total for POST /reschedule")
+
+
+# ------------------------------------------------------------------------------------------------ reference
+
+
+class StationOut(_Out):
+    code: str
+    name: str
+
+
+class TransferOut(_Out):
+    line: str
+    platform: int
+    from_line: str
+    from_platform: int
+
+
+class LineOut(_Out):
+    code: str
+    name: str
+    stations: list[StationOut]
+    platforms: int = Field(description="P, directional platforms (outbound from the depot terminal, then inbound)")
+    platform_labels: list[str] = Field(description="station code and direction (> outbound, < inbound); axes [P]")
+    has_demand: list[bool] = Field(description="false on the two arrival-only terminal platforms; axes [P]")
+    depot_station: str
+    return_lag: list[int] = Field(description="free depot-return candidates (runs j - lag), descending")
+    shapes: dict[str, list[int]] = Field(description="the shape of every array a client sends for this line")
+
+
+class TimetableOut(_Out):
+    interval_s: float
+    first_departure_s: float
+    planned_dwell_s: float
+    services: int = Field(description="services per platform in a day: s0 must be below services - N")
+    time_origin: str = Field(description="HH:MM local clock time of t = 0; a service day starts then")
+    time_zone: str = Field(description="IANA time zone of the local clock", examples=["Asia/Shanghai"])
+
+
+class NetworkOut(_Out):
+    api_version: str
+    name: str
+    digest: str = Field(description="sha256 of the case data the models were made for")
+    horizon: int
+    history: int
+    time_origin: str = Field(description="HH:MM local clock time of t = 0 (also in timetable)")
+    time_zone: str = Field(description="IANA time zone of every ISO time (also in timetable)")
+    lines: list[LineOut]
+    timetable: TimetableOut
+    units_range: list[int]
+    baseline_units: int
+    transfers: list[TransferOut]
+
+
+class ModelsOut(_Out):
+    api_version: str
+    state: Literal["loading", "warming", "ready", "failed"]
+    error: str | None
+    version: str
+    size: int
+    empty: bool
+    reason: str | None
+    models_dir: str
+    manifest: dict = Field(description="the ensemble's manifest.json ({} for the empty ensemble)")
+
+
+class Health(_Out):
+    api_version: str
+    status: Literal["alive"]
+
+
+class Readiness(_Out):
+    api_version: str
+    ready: bool
+    models: str
+    database: bool
+    error: str | None

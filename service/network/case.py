@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from service.errors import CaseError
+from service.network.clock import Clock, zone
 
 DATA = resources.files("service.network") / "data"
 CASES = ("beijing", "tiny")
@@ -54,7 +55,8 @@ class Timetable:
     first_departure: float
     planned_dwell: float
     services: int
-    time_origin: str  # "HH:MM" of t = 0
+    time_origin: str  # "HH:MM" local clock time of t = 0; a service day starts then
+    time_zone: str = "UTC"  # IANA zone of the local clock (service.network.clock)
 
 
 @dataclass(frozen=True)
@@ -164,6 +166,11 @@ class Network:
         return s0 - self.lines[line].window_shift
 
     @cached_property
+    def clock(self) -> Clock:
+        """Seconds from the time origin as local clock times of the case's zone, and service days."""
+        return Clock(zone(self.timetable.time_zone), _parse_hhmm(self.timetable.time_origin, "timetable.time_origin"))
+
+    @cached_property
     def platforms_total(self) -> int:
         return sum(ln.platforms for ln in self.lines)
 
@@ -186,7 +193,18 @@ def load_case(name_or_path: str | Path = "beijing") -> Network:
         raise CaseError(f"{path}: not valid YAML: {exc}") from exc
     import hashlib
 
-    return build_network(raw, source=str(path), digest=hashlib.sha256(raw_bytes).hexdigest())
+    return build_network(raw, source=str(path), digest=hashlib.sha256(_model_bytes(raw_bytes)).hexdigest())
+
+
+def _model_bytes(raw_bytes: bytes) -> bytes:
+    """The case file's bytes without its ``time_zone`` line: the digest that datasets and ensembles are made for.
+
+    The zone names the clock of the answer's ISO times and enters no number of the model, so naming or changing
+    it keeps every dataset and ensemble of the case valid.
+    """
+    import re
+
+    return re.sub(rb"(?m)^[ \t]*time_zone:[^\n]*\n", b"", raw_bytes, count=1)
 
 
 def _get(d: Any, key: str, where: str, kind: type | tuple = (int, float), check=None, desc: str = ""):
@@ -235,7 +253,9 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         planned_dwell=float(_get(tt_raw, "planned_dwell", "timetable", check=pos, desc="> 0")),
         services=int(_get(tt_raw, "services", "timetable", int, pos, "a positive integer")),
         time_origin=str(_get(tt_raw, "time_origin", "timetable", str)),
+        time_zone=str(_get(tt_raw, "time_zone", "timetable", str)) if "time_zone" in tt_raw else "UTC",
     )
+    zone(tt.time_zone)
     op_raw = _get(raw, "operations", "case", dict)
     units = _pair(op_raw, "units_range", "operations", int, lambda v: v[0] >= 1, "integers 1 <= lo <= hi")
     band = _pair(op_raw, "running_band", "operations", check=lambda v: 0 < v[0] <= 1 <= v[1], desc="0 < lo <= 1 <= hi")

@@ -16,8 +16,9 @@ from service.mpc.plant import Plant
 PROBLEM = "application/problem+json"
 
 
-def post(client, body, **kw):
-    return client.post("/reschedule", content=json.dumps(body), headers={"content-type": "application/json"} | kw)
+def post(client, body, params=None, **kw):
+    return client.post("/reschedule", content=json.dumps(body), params=params,
+                       headers={"content-type": "application/json"} | kw)
 
 
 def test_reschedule_answers_a_plant_state(client, tiny):
@@ -210,14 +211,14 @@ def test_previous_plan_survives_a_restart(tmp_path, database_url, tiny):
     plant = Plant(tiny, scenario(tiny, spec)[0], spec.s0, spec.depot)
     with make_client(tmp_path, database_url, predictor=FixedPredictor(tiny, [1])) as c:
         wait_ready(c)
-        first = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+        first = post(c, state_to_body(tiny, plant.state(HORIZON)), {"internals": "true"}).json()
     assert first["provenance"]["source"] == "network:0"
     plant.apply(decision_from_body(tiny, first))
     expected = shifted_plan(tiny, integers_from_body(tiny, first), HORIZON)
     assert not same_plan(expected, initial_plan(tiny, HORIZON))  # else a restored plan looks like none
     with make_client(tmp_path, database_url) as c:  # no ensemble now: straight to the fallback ladder
         wait_ready(c)
-        second = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+        second = post(c, state_to_body(tiny, plant.state(HORIZON)), {"internals": "true"}).json()
     assert second["s0"] == first["s0"] + 1 and second["provenance"]["source"] == "fallback:shift"
     assert same_plan(integers_from_body(tiny, second), expected)
 

@@ -9,6 +9,7 @@ timetable:
   planned_dwell: 60        # s, dwell of the planned timetable
   services: 260            # services per line and platform in the day's timetable
   time_origin: "04:00"     # clock time of t = 0
+  time_zone: Asia/Shanghai # IANA zone of the clock; a service day starts at time_origin local time
 operations:
   dwell_min: 30            # tau_min, s
   headway_min: 120         # h_min, s (arrival of k+1 after departure of k)

@@ -1,0 +1,80 @@
+"""The case's clock: seconds from the time origin <-> local clock times with their UTC offset, and service days.
+
+Times in the model are seconds from the time origin ``t = 0``: the instant at which the local clock of the
+case's IANA time zone reads ``time_origin`` (e.g. 04:00 in ``Asia/Shanghai``) on the service day. A service day
+starts at that instant and lasts until the same local clock time on the next calendar day, so a request at
+02:00 local time belongs to the previous service day. Seconds are elapsed seconds: on a day with a daylight
+saving change the local clock reading of ``t`` moves with the offset, and every ISO time carries its offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import date, datetime, time, timedelta, timezone
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+import numpy as np
+
+from service.errors import CaseError
+
+
+def zone(name: str, key: str = "timetable.time_zone") -> ZoneInfo:
+    """The IANA zone ``name``; :class:`CaseError` naming ``key`` when the zone database does not know it."""
+    try:
+        return ZoneInfo(name)
+    except (ZoneInfoNotFoundError, ValueError) as exc:
+        raise CaseError(f"{key}: bad value {name!r} (expected an IANA time zone such as Asia/Shanghai)") from exc
+
+
+@dataclass(frozen=True)
+class Clock:
+    """The clock of one case: its zone and the local time of ``t = 0`` (s after local midnight)."""
+
+    zone: ZoneInfo
+    origin_s: int
+
+    @property
+    def origin(self) -> time:
+        return time(self.origin_s // 3600, self.origin_s % 3600 // 60, self.origin_s % 60)
+
+    def service_day(self, instant: datetime) -> date:
+        """The service day that ``instant`` (timezone-aware) falls in: before ``time_origin`` it is the day before."""
+        if instant.tzinfo is None:
+            raise ValueError("instant must be timezone-aware")
+        local = instant.astimezone(self.zone).replace(tzinfo=None)
+        return (local - timedelta(seconds=self.origin_s)).date()
+
+    def origin_instant(self, day: date) -> datetime:
+        """The UTC instant of ``t = 0`` on ``day`` (local ``time_origin``; in a DST gap or fold, the first reading)."""
+        return datetime.combine(day, self.origin, self.zone).astimezone(timezone.utc)
+
+    def iso(self, day: date, seconds: np.ndarray) -> list:
+        """ISO 8601 local times to the second, with UTC offset, of ``seconds`` from ``t = 0`` on ``day``.
+
+        The shape of ``seconds`` is kept (nested lists). Vectorised: one offset for the whole array unless a
+        zone transition falls inside its span, then one offset per element.
+        """
+        t = np.rint(np.asarray(seconds, float)).astype(np.int64)
+        if t.size == 0:
+            return t.tolist()
+        t0 = self.origin_instant(day)
+        base = np.datetime64(t0.replace(tzinfo=None), "s")
+        lo, hi = (t0 + timedelta(seconds=int(x)) for x in (t.min(), t.max()))
+        off_lo, off_hi = lo.astimezone(self.zone).utcoffset(), hi.astimezone(self.zone).utcoffset()
+        if off_lo == off_hi:
+            local = base + (t + int(off_lo.total_seconds())).astype("timedelta64[s]")
+            text = np.char.add(np.datetime_as_string(local, unit="s"), _offset(off_lo))
+            return text.tolist()
+        flat = [(t0 + timedelta(seconds=int(x))).astimezone(self.zone).isoformat() for x in t.ravel()]
+        return np.asarray(flat).reshape(t.shape).tolist()
+
+    def instant(self, day: date, seconds: float) -> datetime:
+        """The local, offset-aware datetime of ``seconds`` from ``t = 0`` on ``day`` (to the microsecond)."""
+        return (self.origin_instant(day) + timedelta(seconds=float(seconds))).astimezone(self.zone)
+
+
+def _offset(delta: timedelta) -> str:
+    """``+08:00`` for eight hours east of UTC (whole minutes; the zones in use have no seconds)."""
+    minutes = int(delta.total_seconds()) // 60
+    sign = "+" if minutes >= 0 else "-"
+    return f"{sign}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
