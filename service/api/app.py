@@ -11,6 +11,7 @@ from fastapi.openapi.utils import get_openapi
 from starlette.middleware.gzip import GZipMiddleware
 
 from service.api import docs, problems
+from service.api.problems import MEDIA_TYPE
 from service.api.codec import state_to_body
 from service.api.middleware import BodyLimit
 from service.api.routes import router
@@ -65,6 +66,7 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
                 doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
                 components.update(doc.pop("$defs", {}))
                 components[model.__name__] = doc
+            _problem_422(schema)
             _answer_example(schema)
             rt = getattr(app.state, "runtime", None)
             if rt is not None:
@@ -77,6 +79,17 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
 
     app.openapi = openapi
     return app
+
+
+def _problem_422(schema: dict) -> None:
+    """FastAPI's generated 422 (``HTTPValidationError``, for routes with parameters) is answered as a Problem."""
+    for item in schema["paths"].values():
+        for op in item.values():
+            resp = op.get("responses", {}).get("422")
+            if resp is not None and MEDIA_TYPE not in resp.get("content", {}):
+                op["responses"]["422"] = problems.responses(422)[422]
+    for name in ("HTTPValidationError", "ValidationError"):
+        schema["components"]["schemas"].pop(name, None)
 
 
 def _answer_example(schema: dict) -> None:
