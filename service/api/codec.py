@@ -184,15 +184,16 @@ def decision_from_body(network: Network, body: dict) -> Decision:
 
 # ------------------------------------------------------------------------------------------------ responses
 
-TIME_DECIMALS = 6  # times and durations in answers are rounded to 1 us (see round_times)
+TIME_DECIMALS = 8  # times and durations in answers are rounded to 1e-8 s (see round_times)
 
 
 def round_times(a) -> list:
-    """Seconds rounded to ``TIME_DECIMALS`` (1 us) as nested lists.
+    """Seconds rounded to ``TIME_DECIMALS`` (10 ns) as nested lists: the LP's noise (``8639.999999999``) goes.
 
-    The LP's values carry noise far below a second (``8639.999999999``). A microsecond is ten times finer than
-    the checker's tolerance (1e-5 s) and close to HiGHS's feasibility tolerance, so a schedule that holds its
-    headways, dwells and running-time band before rounding still holds them within that tolerance after it.
+    Not coarser: the next state's LP takes the applied times as fixed history, and rows that the previous LP left
+    tight stay tight, so a perturbation above HiGHS's feasibility tolerance (1e-7) makes it infeasible. Rounding
+    the decision to 1e-6 s did that to the second Beijing state of ``tests/integration``; 1e-8 s is a tenth of
+    the tolerance. A dispatch system that applies whole seconds needs slack in the model (docs/service.md).
     """
     return np.round(np.asarray(a, float), TIME_DECIMALS).tolist()
 

@@ -90,7 +90,7 @@ def test_times_are_rounded_and_iso_times_carry_the_offset(client, tiny):
     b = post(client, plant_body(tiny)).json()
     sch = b["schedule"]["lines"][0]
     d = np.asarray(sch["departure"])
-    np.testing.assert_array_equal(d, np.round(d, 6))
+    np.testing.assert_array_equal(d, np.round(d, 8))
     for text in np.ravel(sch["departure_iso"] + sch["arrival_iso"]).tolist() + [b["state_time_iso"]]:
         assert ISO.match(text) and text.endswith("+08:00"), text
     # each ISO time is the same instant as its seconds from 04:00 local on the service day
