@@ -40,6 +40,10 @@ class Settings(BaseSettings):
     highs_threads: int = Field(1, ge=1, le=64, description="HiGHS threads per solve")
     torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads, set once per process")
     warm_across_requests: bool = Field(True, description="start each request's first LP from the previous request's basis")
+    state_tolerance_s: float = Field(1.0, ge=0, le=600, description="slack of the state's times against the operating "
+                                     "rules (dwell, running band, upstream arrival, window) (s)")
+    state_tolerance_pax: float = Field(1.0, ge=0, le=10_000, description="slack of the state's passenger counts "
+                                       "against capacity x units and the upstream boarding (passengers)")
 
     # --- the API
     api_key: SecretStr | None = Field(None, description="when set, POST requires it in X-API-Key or Authorization: Bearer")

@@ -19,6 +19,7 @@ from service.control.controller import ControlConfig, Controller
 from service.control.predictor import EmptyEnsemble, Predictor
 from service.control.registry import load_predictor
 from service.mpc.episode import EpisodeSpec
+from service.mpc.validation import Tolerances
 from service.mpc.plant import Plant
 from service.network.case import Network, load_case
 from service.network.demand import expected_rates
@@ -82,7 +83,8 @@ class Runtime:
             metrics.model_loaded.labels(predictor.version).set(1)
             self.controller = Controller(self.network, predictor, ControlConfig(
                 budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
-                warm_across_requests=s.warm_across_requests))
+                warm_across_requests=s.warm_across_requests,
+                tolerances=Tolerances(operating_s=s.state_tolerance_s, pax=s.state_tolerance_pax)))
             self._restore_previous_plan()
             self.state = ModelState.WARMING
             t = time.perf_counter()

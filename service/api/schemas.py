@@ -56,8 +56,10 @@ class LineStateIn(BaseModel):
         description="passengers waiting at the scheduled departure of local service 0 (pax); axes [P]")
     planned_arrival: list[_pair(Time)] = Field(
         description="planned arrivals of local services N and N+1 (s), the terminal coupling; axes [P, 2]; increasing")
-    depot: int = Field(ge=0, le=10_000,
-                       description="units available to the window: in the depot or due back from window runs (units)")
+    depot: int = Field(ge=-10_000, le=10_000,
+                       description="units available to the window: in the depot or due back from window runs "
+                                   "(units); may be negative by up to the units of the history runs at the last "
+                                   "platform, which the model counts as back")
     rates: list[list[Rate]] | None = Field(
         None, description="forecast passenger arrival rates (pax/s) before local services k = 0..N; axes [P, N+1]; "
                           "absent: the expected rates of the case's built-in demand profile")

@@ -26,7 +26,7 @@ from service.mpc.highs import HighsModel
 from service.mpc.results import MpcResult, Status
 from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
-from service.mpc.validation import check_state
+from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 SHIFT, MIN_UNITS, MILP = "fallback:shift", "fallback:min_units", "fallback:milp"
@@ -58,6 +58,7 @@ class ControlConfig:
     top_k: int = 1
     highs_threads: int = 1
     warm_across_requests: bool = True
+    tolerances: Tolerances = Tolerances()  # slack of the state validator's rules (RESCHED_STATE_TOLERANCE_*)
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,7 @@ class Controller:
         clock, cfg = self.clock, self.config
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
-        check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        check_state(self.network, state, cfg.tolerances)  # the one validation of this state: StateError on misuse
         problem, _ = assemble(self.network, state)
         session = LpSession.assembled(problem, cfg.highs_threads)
         if cfg.warm_across_requests:

@@ -28,7 +28,8 @@ from service.network.case import Line, Network
 MAX_PER_RULE = 5  # entries one rule reports per line: enough to see a pattern, bounded for a bad request
 
 PAIR_FIELDS = ("departure", "arrival", "running", "units", "boarded", "arrived", "transferred", "planned_arrival")
-NONNEGATIVE = ("boarded", "arrived", "transferred", "waiting", "rates", "running")
+NONNEGATIVE = ("boarded", "arrived", "transferred", "waiting", "rates", "running", "departure", "arrival",
+               "planned_arrival")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ class Tolerances:
     """Slack of the rules that compare measured values (units as the fields they compare)."""
 
     time_s: float = 1e-6  # s: an arrival may be this much after its departure (rounding of measured times)
+    # Physical sense (service.mpc.physical rules below): slack of a measured state against the operating rules.
+    operating_s: float = 1.0  # s: dwell, running-time band, arrival = upstream departure + running, window times
+    pax: float = 1.0  # passengers: load against capacity x units, on board = boarded upstream
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,7 @@ class LineCheck:
     state: LineState
     horizon: int
     tolerances: Tolerances
+    s0: int = 0
 
     def violation(self, field: str, index: Sequence[int], message: str) -> Violation:
         return Violation(field, self.line.code, tuple(int(i) for i in index), message)
@@ -93,9 +98,14 @@ def line_count(network: Network, state: MpcState, tol: Tolerances) -> list[Viola
 
 
 def window_start(network: Network, state: MpcState, tol: Tolerances) -> list[Violation]:
+    """The window lies in the day: its history services exist (global index >= 0 on every platform) and its
+    services ``s0 .. s0 + N - 1`` at platform 0 are among the day's ``0 .. J - 1`` (``s0 = J`` is outside)."""
     J = network.timetable.services
-    if state.s0 > J:
-        return [Violation("s0", None, (), f"bad value {state.s0} (the day has {J} services)")]
+    lo = max(int(ln.window_shift.max()) for ln in network.lines)
+    hi = J - int(state.horizon)
+    if not lo <= state.s0 <= hi:
+        return [Violation("s0", None, (), f"bad value {state.s0} (the window of N = {state.horizon} services must lie "
+                                          f"inside the day's {J} services with its history: {lo} <= s0 <= {hi})")]
     return []
 
 
@@ -132,9 +142,9 @@ def signs(c: LineCheck) -> list[Violation]:
 
 
 def units_range(c: LineCheck) -> list[Violation]:
-    """Compositions within the case's range; the last platform (runs into the depot) is not checked."""
+    """Compositions within the case's range at every platform (the run into the depot keeps its units)."""
     ops = c.network.operations
-    u = np.asarray(c.state.units)[: c.line.platforms - 1]
+    u = np.asarray(c.state.units)
     bad = (u < ops.units_min) | (u > ops.units_max) | (u != np.round(u))
     return [c.violation("units", i, f"bad value {u[tuple(i)].item()!r} (expected an integer in "
                                     f"[{ops.units_min}, {ops.units_max}])")
@@ -160,14 +170,111 @@ def planned_arrivals_increase(c: LineCheck) -> list[Violation]:
 
 
 def depot(c: LineCheck) -> list[Violation]:
+    """An integer ledger whose physical stock is not negative.
+
+    ``depot`` counts the units in the depot or due back from window runs, without the runs of the window's
+    history at the last platform (the model adds those as certainly back, docs/model.md), so a plant state may
+    carry a negative ledger while those runs' units cover it: the plant reaches -1 on tiny days with heavy
+    demand (tests/mpc/test_physical.py). The stock ``depot + units of the history runs at P-1`` is what cannot
+    be negative.
+    """
     d = c.state.depot
-    if isinstance(d, (bool, np.bool_)) or not isinstance(d, (int, np.integer)) or d < 0:
-        return [c.violation("depot", (), f"bad value {d!r} (expected an integer >= 0)")]
+    if isinstance(d, (bool, np.bool_)) or not isinstance(d, (int, np.integer)):
+        return [c.violation("depot", (), f"bad value {d!r} (expected an integer)")]
+    back = int(np.asarray(c.state.units)[c.line.platforms - 1].sum())
+    if d + back < 0:
+        return [c.violation("depot", (), f"bad value {d} (at least -{back}: the units of the history runs at the "
+                                         "last platform are all the ledger may owe)")]
     return []
 
 
+# ------------------------------------------------------------------------------------------ physical sense
+# A state that passes the rules above can still be impossible: more passengers than seats, a dwell shorter than
+# the minimum, a train faster than the running-time band. These rules compare the history with the operating
+# rules of the model (docs/model.md) and with itself along each run; their slack is Tolerances.operating_s and
+# Tolerances.pax. tests/mpc/test_physical.py keeps them honest: no state the plant produces may break one.
+
+
+def capacity(c: LineCheck) -> list[Violation]:
+    """Passengers boarded and on board arriving at most capacity x units of the run."""
+    cap = c.network.operations.unit_capacity * np.asarray(c.state.units, float)
+    out = []
+    for f in ("boarded", "arrived"):
+        a = np.asarray(getattr(c.state, f), float)
+        out += [c.violation(f, i, f"{a[tuple(i)]:.1f} passengers on a {int(c.state.units[tuple(i)])}-unit train "
+                                  f"(capacity {cap[tuple(i)]:.0f})")
+                for i in np.argwhere(a > cap + c.tolerances.pax)[:MAX_PER_RULE]]
+    return out
+
+
+def dwell(c: LineCheck) -> list[Violation]:
+    """Departure at least the minimum dwell after the arrival."""
+    d, a = np.asarray(c.state.departure), np.asarray(c.state.arrival)
+    lo = c.network.operations.dwell_min
+    return [c.violation("departure", i, f"dwell {d[tuple(i)] - a[tuple(i)]:.3f} s after the arrival "
+                                        f"{a[tuple(i)]:.3f} is below the minimum {lo:g} s")
+            for i in np.argwhere(d - a < lo - c.tolerances.operating_s)[:MAX_PER_RULE]]
+
+
+def running_band(c: LineCheck) -> list[Violation]:
+    """Running times inside ``running_band`` x nominal (0 on the last platform, which runs into the depot)."""
+    r = np.asarray(c.state.running)
+    lo, hi = c.line.running_min[:, None], c.line.running_max[:, None]
+    tol = c.tolerances.operating_s
+    return [c.violation("running", i, f"{r[tuple(i)]:.3f} s is outside the band [{lo[i[0], 0]:.3f}, "
+                                      f"{hi[i[0], 0]:.3f}] s of this section")
+            for i in np.argwhere((r < lo - tol) | (r > hi + tol))[:MAX_PER_RULE]]
+
+
+def upstream(c: LineCheck) -> list[Violation]:
+    """Along a run: the arrival at ``p`` is the departure from ``p - 1`` plus its running time, the passengers on
+    board are those boarded there, and the composition is the same.
+
+    History service ``h`` at ``p`` is global ``s_p + h``; at ``p - 1`` the same run is local ``h - delta_p``
+    (``s_p = s_{p-1} - delta_p``), in the state when that is 0 or 1.
+    """
+    ls, tol = c.state, c.tolerances
+    d, a, r = (np.asarray(x, float) for x in (ls.departure, ls.arrival, ls.running))
+    u, board, on = np.asarray(ls.units), np.asarray(ls.boarded, float), np.asarray(ls.arrived, float)
+    P = c.line.platforms
+    p = np.repeat(np.arange(1, P), HISTORY)
+    h = np.tile(np.arange(HISTORY), P - 1)
+    hu = h - c.line.delta[p]
+    keep = hu >= 0
+    p, h, hu = p[keep], h[keep], hu[keep]
+    expected = d[p - 1, hu] + r[p - 1, hu]
+    out = [c.violation("arrival", (pp, hh), f"arrival {a[pp, hh]:.3f} disagrees with the departure from platform "
+                                            f"{pp - 1} plus its running time ({e:.3f})")
+           for pp, hh, e in zip(*(x[np.abs(a[p, h] - expected) > tol.operating_s] for x in (p, h, expected)))]
+    out = out[:MAX_PER_RULE]
+    bad = np.abs(on[p, h] - board[p - 1, hu]) > tol.pax
+    out += [c.violation("arrived", (pp, hh), f"{on[pp, hh]:.1f} on board, but {board[pp - 1, uu]:.1f} boarded the "
+                                             f"same run at platform {pp - 1}")
+            for pp, hh, uu in list(zip(p[bad], h[bad], hu[bad]))[:MAX_PER_RULE]]
+    bad = u[p, h] != u[p - 1, hu]
+    out += [c.violation("units", (pp, hh), f"{u[pp, hh]} units, but the same run had {u[pp - 1, uu]} at platform "
+                                           f"{pp - 1}")
+            for pp, hh, uu in list(zip(p[bad], h[bad], hu[bad]))[:MAX_PER_RULE]]
+    return out
+
+
+def window_times(c: LineCheck) -> list[Violation]:
+    """History departures belong to ``s0``'s window: service ``s_p + h`` leaves ``p`` at or after its planned
+    departure and before the next service's (the model cannot hold a train delayed by a whole interval)."""
+    first = c.network.window_start(c.m, c.s0)
+    j = first[:, None] + np.arange(HISTORY)[None, :]
+    plan = c.network.planned_departure(c.m, np.arange(int(j.max()) + 2))  # [P, J'] s
+    lo = np.take_along_axis(plan, j, axis=1)
+    hi = np.take_along_axis(plan, j + 1, axis=1)
+    d, tol = np.asarray(c.state.departure), c.tolerances.operating_s
+    return [c.violation("departure", i, f"{d[tuple(i)]:.3f} s is not in [{lo[tuple(i)]:.3f}, {hi[tuple(i)]:.3f}) s, "
+                                        f"the planned slot of service {int(j[tuple(i)])} in the window of this s0")
+            for i in np.argwhere((d < lo - tol) | (d >= hi + tol))[:MAX_PER_RULE]]
+
+
 LINE_RULES: tuple[LineRule, ...] = (signs, units_range, departures_increase, arrival_before_departure,
-                                    planned_arrivals_increase, depot)
+                                    planned_arrivals_increase, depot, capacity, dwell, running_band, upstream,
+                                    window_times)
 
 
 # ------------------------------------------------------------------------------------------ the validator
@@ -181,7 +288,7 @@ def validate_state(network: Network, state: MpcState, tolerances: Tolerances = T
     if out:
         return out
     for m, (ln, ls) in enumerate(zip(network.lines, state.lines)):
-        c = LineCheck(network, m, ln, ls, int(state.horizon), tolerances)
+        c = LineCheck(network, m, ln, ls, int(state.horizon), tolerances, int(state.s0))
         found = shapes(c)
         if not found:
             found = [v for rule in line_rules for v in rule(c)]

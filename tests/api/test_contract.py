@@ -282,3 +282,30 @@ def test_gzip_wire_size_is_reported_for_a_compressed_answer(client, tiny):
     r = post(client, plant_body(tiny), **{"accept-encoding": "gzip"})
     raw = r.content  # httpx decodes; the re-compressed size bounds what travelled
     assert len(gzip.compress(raw, 6)) < len(raw) / 3
+
+
+# ------------------------------------------------------------------------------------------ physical sense
+
+
+def _history_of_next_window(b):
+    b["s0"] += 1
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda b: b["lines"][0]["boarded"][1].__setitem__(0, 1_000_000.0), "lines[0] (T1).boarded[1][0]"),
+    (lambda b: b["lines"][0].__setitem__("arrival", [[0.0, 0.0] for _ in b["lines"][0]["arrival"]]),
+     "lines[0] (T1).arrival[1][1]"),
+    (lambda b: b["lines"][0]["units"][-1].__setitem__(1, 64), "lines[0] (T1).units[7][1]"),
+    (lambda b: b.__setitem__("s0", 120), "s0"),
+    (_history_of_next_window, "lines[0] (T1).departure[0][0]"),
+    (lambda b: b["lines"][0]["running"][1].__setitem__(0, 10_000.0), "lines[0] (T1).running[1][0]"),
+])
+def test_physically_impossible_states_are_422_naming_field_line_index(client, tiny, mutate, field):
+    body = plant_body(tiny)
+    mutate(body)
+    before = invalid_count()
+    r = post(client, body)
+    assert r.status_code == 422, r.text[:300]
+    p = Problem.model_validate(r.json())
+    assert p.type == "/problems/invalid-state" and any(e.field == field for e in p.errors), p.errors
+    assert invalid_count() == before + 1

@@ -64,7 +64,7 @@ def test_infeasible_state_is_a_200_with_the_reason(client, tiny):
     (lambda ln: ln["units"][0].__setitem__(0, 9), "lines[0] (T1).units[0][0]"),
     (lambda ln: ln["rates"][4].pop(), "lines[0] (T1).rates[4]"),
     (lambda ln: ln.__setitem__("line", "XX"), "lines[0] (XX).line"),
-    (lambda ln: ln.__setitem__("depot", -1), "lines[0] (T1).depot"),
+    (lambda ln: ln.__setitem__("depot", -100), "lines[0] (T1).depot"),
     (lambda ln: ln.__setitem__("extra", 1), "lines[0] (T1).extra"),
 ])
 def test_bad_state_is_422_naming_line_field_index(client, tiny, mutate, field):

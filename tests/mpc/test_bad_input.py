@@ -31,7 +31,7 @@ def with_line(state, **changes):
         (lambda s: {"rates": -s.rates - 1}, r"rates\[0\]\[0\]: negative value"),
         (lambda s: {"units": s.units * 0 + 9}, r"units\[0\]\[0\]: bad value 9"),
         (lambda s: {"departure": s.departure[:, ::-1]}, r"departure\[0\]: history departures .* are not increasing"),
-        (lambda s: {"depot": -2}, r"depot: bad value -2"),
+        (lambda s: {"depot": -200}, r"depot: bad value -200"),
     ],
 )
 def test_bad_state_names_field(tiny, state, changes, message):
