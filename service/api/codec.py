@@ -204,7 +204,7 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
                  "objective": a.objective} for a in cr.attempts]
     body = {
         "api_version": API_VERSION, "schedule_id": schedule_id, "request_id": request_id,
-        "status": cr.outcome.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
+        "status": cr.status.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
         "state_time": round(state_time, TIME_DECIMALS), "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
         "service_day": day.isoformat(), "time_zone": network.timetable.time_zone,
         "objective": cr.objective, "model_version": cr.model_version,

@@ -23,7 +23,7 @@ from service.api.strict import StrictJSONRoute
 from service.api.svg import diagram
 from service.api.version import API_VERSION
 from service.api.views import View, render
-from service.control.controller import Outcome
+from service.control.controller import ControlStatus
 from service.observability import metrics
 
 router = APIRouter(route_class=StrictJSONRoute)
@@ -72,7 +72,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, view: ViewQuer
     finally:
         rt.inflight -= 1
     task = None
-    if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
+    if (rt.settings.shadow_milp and cr is not None and cr.status == ControlStatus.OK
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:

@@ -101,7 +101,7 @@ TripId = Annotated[str, Field(description="trip id: line code and global service
 
 
 class AttemptOut(_Out):
-    source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
     iterations: int = Field(description="simplex iterations")
@@ -153,11 +153,13 @@ class LineScheduleOut(_Out):
                                                             "free services; axes [N-2, C]")
 
 
-class Decision(_Out):
+class DecisionOut(_Out):
+    """What to apply now (local service 2 on every platform); the core's value is ``mpc.state.Decision``."""
+
     lines: list[LineDecision]
 
 
-class Schedule(_Out):
+class ScheduleOut(_Out):
     lines: list[LineScheduleOut]
 
 
@@ -182,14 +184,14 @@ class RescheduleDecisionResponse(_Out):
     model_version: str
     provenance: Provenance
     timings: Timings
-    decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
+    decision: DecisionOut | None = Field(description="local service 2 on every platform: what to apply now")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")
 
 
 class RescheduleResponse(RescheduleDecisionResponse):
     """``view=full`` (default): the decision and the whole rescheduled window."""
 
-    schedule: Schedule | None = Field(description="the whole rescheduled window")
+    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
 
 
 class FieldError(_Out):

@@ -18,7 +18,7 @@ from service.mpc.plant import Plant
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision
 from service.mpc.validation import Tolerances, validate_state
-from service.network.case import load_case
+from service.network.loader import load_case
 from service.network.demand import Demand
 
 

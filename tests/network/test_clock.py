@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from service.errors import CaseError
-from service.network.case import load_case
+from service.network.loader import load_case
 from service.network.clock import Clock, zone
 
 BEIJING = load_case("beijing").clock  # Asia/Shanghai, t = 0 at 04:00 local time
@@ -67,7 +67,7 @@ def test_an_unknown_zone_is_a_case_error():
 
 def test_the_zone_does_not_change_the_case_digest(tmp_path):
     """Datasets and ensembles are made for the digest: naming the zone must not invalidate them."""
-    from service.network.case import DATA
+    from service.network.loader import DATA
 
     text = (DATA / "beijing.yaml").read_text()
     other = tmp_path / "beijing.yaml"
