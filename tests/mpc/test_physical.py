@@ -33,7 +33,19 @@ def rounded(d: Decision) -> Decision:
     return Decision(r(d.departure), r(d.arrival), r(d.running), d.units)
 
 
-def whole_day(network, horizon: int, seed: int):
+def milp_decision(network, state, horizon):
+    res = solve_milp(network, state, time_limit=5.0, mip_rel_gap=1e-2)
+    return res if res.status.feasible else LpSession(network, state).solve(keep_order(network, horizon))
+
+
+def lp_decision(network, state, horizon):
+    """Baseline compositions in the planned order (cheap enough for a whole Beijing day), else the minimum."""
+    session = LpSession(network, state)
+    res = session.solve(keep_order(network, horizon, network.operations.baseline_units))
+    return res if res.status.feasible else session.solve(keep_order(network, horizon))
+
+
+def whole_day(network, horizon: int, seed: int, decide=milp_decision):
     """Every state of one day of the plant: from the earliest window start to the last that fits the day."""
     rng = np.random.default_rng([seed, 0xDA7])
     spec = EpisodeSpec.draw(network, seed)
@@ -43,9 +55,7 @@ def whole_day(network, horizon: int, seed: int):
     while plant.s0 <= last:
         state = plant.state(horizon)
         yield state
-        res = solve_milp(network, state, time_limit=5.0, mip_rel_gap=1e-2)
-        if not res.status.feasible:
-            res = LpSession(network, state).solve(keep_order(network, horizon))
+        res = decide(network, state, horizon)
         assert res.status.feasible, f"no plan at s0={state.s0}"
         plant.apply(rounded(res.decision()))
 
@@ -66,7 +76,7 @@ def test_every_state_of_whole_days_with_randomised_demand_validates():
 def test_a_whole_beijing_day_validates():
     net = load_case("beijing")
     states = 0
-    for state in whole_day(net, 40, seed=7):
+    for state in whole_day(net, 40, seed=7, decide=lp_decision):
         assert validate_state(net, state) == [], state.s0
         states += 1
     assert states > 100
