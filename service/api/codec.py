@@ -205,7 +205,8 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
     body = {
         "api_version": API_VERSION, "schedule_id": schedule_id, "request_id": request_id,
         "status": cr.status.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
-        "state_time": round(state_time, TIME_DECIMALS), "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
+        "state_time": round(state_time, TIME_DECIMALS),
+        "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
         "service_day": day.isoformat(), "time_zone": network.timetable.time_zone,
         "objective": cr.objective, "model_version": cr.model_version,
         "provenance": {"source": cr.source, "rank": cr.rank, "networks_tried": cr.networks_tried,
@@ -230,7 +231,8 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
             "line": ln.code, "first_service": first.tolist(),
             "trip": trip_ids(ln.code, first[:, None] + np.arange(N)[None, :]),
             "departure": round_times(sch.departure), "arrival": round_times(sch.arrival),
-            "departure_iso": iso_times(network, day, sch.departure), "arrival_iso": iso_times(network, day, sch.arrival),
+            "departure_iso": iso_times(network, day, sch.departure),
+            "arrival_iso": iso_times(network, day, sch.arrival),
             "units": units.tolist(),
             "free_units": np.asarray(cr.result.integers.units[m]).astype(int).tolist(),
             "order": np.asarray(cr.result.integers.order[m]).astype(int).tolist()})

@@ -51,7 +51,8 @@ def test_internals_are_opt_in(client, tiny):
     assert len(line.free_units) == HORIZON - 2 and len(line.order) == HORIZON - 2
     stored = client.get(f"/schedules/{b['schedule_id']}").json()
     assert "order" not in stored["schedule"]["lines"][0]
-    assert client.get(f"/schedules/{b['schedule_id']}", params={"internals": "true"}).json()["schedule"] == b["schedule"]
+    again = client.get(f"/schedules/{b['schedule_id']}", params={"internals": "true"}).json()
+    assert again["schedule"] == b["schedule"]
 
 
 def test_decision_view_has_what_to_apply_now_and_the_ids(client, tiny):

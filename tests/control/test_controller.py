@@ -95,11 +95,15 @@ def test_parallel_top_k_returns_the_cheapest_feasible(tiny, plant_state):
 
 
 def test_shift_uses_the_previous_answer_of_the_previous_step(tiny, plant_state):
-    import dataclasses
+    from service.mpc.episode import EpisodeSpec, scenario
+    from service.mpc.plant import Plant
 
+    spec = EpisodeSpec.draw(tiny, 0)  # the plant of plant_state: the next step's state is one it produces
+    plant = Plant(tiny, scenario(tiny, spec)[0], spec.s0, spec.depot)
     ctl = Controller(tiny, EmptyEnsemble())
     first = ctl.decide(plant_state)
-    nxt = dataclasses.replace(plant_state, s0=plant_state.s0 + 1)
+    plant.apply(first.decision())
+    nxt = plant.state(HORIZON)
     prev_units = first.result.integers.units[0]
     second = ctl.decide(nxt)
     if second.source == SHIFT:

@@ -209,3 +209,26 @@ def test_sigterm_finishes_the_request_in_flight(tmp_path):
         assert stored.status_code == 200 and stored.json()["decision"] == r.json()["decision"]
     finally:
         s2.stop()
+
+
+def test_the_curl_gzip_example(server, tmp_path):
+    """examples/curl-gzip.sh against the real server: the answer travels gzip-compressed and inflates to JSON."""
+    import shutil
+    import subprocess
+
+    if shutil.which("curl") is None:
+        pytest.skip("curl is not installed")
+    net = load_case("tiny")
+    spec = EpisodeSpec.draw(net, 4)
+    body = tmp_path / "state.json"
+    plant = Plant(net, scenario(net, spec)[0], spec.s0, spec.depot)
+    body.write_text(json.dumps(state_to_body(net, plant.state(HORIZON))))
+    out = tmp_path / "answer.json"
+    env = {"PATH": "/usr/bin:/bin", "URL": server.url, "RESCHED_API_KEY": KEY, "BODY": str(body), "OUT": str(out)}
+    run = subprocess.run(["sh", str(REPO / "examples" / "curl-gzip.sh")], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    status, wire = run.stderr.split()[:2]
+    answer = json.loads(out.read_text())
+    assert status == "200" and answer["view"] == "full" and answer["status"] == "ok"
+    assert int(wire) < out.stat().st_size / 3  # compressed on the wire

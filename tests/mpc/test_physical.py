@@ -3,7 +3,8 @@
 The property half runs whole days of the plant (every step from the first window start the case allows to
 the end of the day) with randomised demand: each line's rates scaled by a multiplier drawn from a seeded rng,
 so that trains fill to capacity on some lines and run nearly empty on others. The decision applied each step
-is the MILP's (it picks compositions for the demand), rounded as the API rounds it. Every state on the way must validate clean.
+is the MILP's (it picks compositions for the demand), rounded as the API rounds it. Every state on the way must
+validate clean.
 """
 
 from dataclasses import replace
