@@ -11,9 +11,9 @@ from fastapi.openapi.utils import get_openapi
 from starlette.middleware.gzip import GZipMiddleware
 
 from service.api import docs, problems
-from service.api.problems import MEDIA_TYPE
 from service.api.codec import state_to_body
 from service.api.middleware import BodyLimit
+from service.api.problems import MEDIA_TYPE
 from service.api.routes import router
 from service.api.runtime import Runtime
 from service.api.schemas import Problem, RescheduleDecisionResponse, RescheduleResponse
@@ -77,7 +77,7 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
             app.openapi_schema = schema
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the schema
     return app
 
 

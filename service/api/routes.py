@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import re
 from datetime import datetime, timezone
-
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -68,7 +67,8 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, view: ViewQuer
     rt.inflight += 1
     try:
         loop = asyncio.get_running_loop()
-        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc))
+        sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, rt.controller, len(rt.ensemble))
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc))
     finally:
         rt.inflight -= 1
     task = None
@@ -76,7 +76,10 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, view: ViewQuer
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:
-                rt.shadow_executor.submit(usecase.shadow_check, rt, body["schedule_id"], req, cr.objective)
+                limits = usecase.ShadowLimits(rt.settings.shadow_time_limit_s, rt.settings.shadow_mip_gap,
+                                              rt.settings.highs_threads)
+                rt.shadow_executor.submit(usecase.shadow_check, sv, limits, body["schedule_id"], req, cr.objective,
+                                          rt.shadow_slot.release)
             except RuntimeError:  # shutting down
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)

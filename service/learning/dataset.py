@@ -22,6 +22,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
     rows = []
 
     def on_step(rec):
-        r = rec.outcome.result
+        r = rec.result
         ok = rec.outcome.source == "milp" and r.status == SolveStatus.OPTIMAL
         labels = encode(net, r.integers) if ok else None
         rows.append((state_vector(net, rec.state, "full"), state_vector(net, rec.state, "reduced", settings.reduction),
@@ -72,11 +73,8 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
                      np.nan if r.mip_gap is None else r.mip_gap, r.objective, r.solve_time, rec.stage_cost, rec.s0))
 
     controller = milp_controller(net, settings.time_limit, settings.mip_gap, threads=1)
-    aborted = ""
-    try:
-        episode(net, controller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, on_step=on_step)
-    except RuntimeError as exc:  # even the fallback LP is infeasible: keep the steps so far, say why
-        aborted = str(exc)
+    ep = episode(net, controller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, on_step=on_step)
+    aborted = "" if ep.stopped is None else str(ep.stopped.reason)  # even the fallback LP is infeasible
     M, K = len(net.lines), settings.horizon - 2
     if not rows:
         return {"seed": np.array(seed), "aborted": np.array(aborted)}
@@ -118,7 +116,7 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
     settings.reduction.check(settings.horizon)
     out.mkdir(parents=True, exist_ok=True)
     path = out / MANIFEST
-    manifest = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
+    manifest: dict[str, Any] = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
                 "shards": {}}
     if path.exists():
         old = json.loads(path.read_text())
@@ -152,7 +150,7 @@ def totals(manifest: dict) -> dict:
     return {"episodes": len(manifest["shards"])} | t
 
 
-def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, np.ndarray]:
+def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, Any]:
     """The labelled records of one or more datasets: ``x [R, D]``, ``y [R, M, K]``, ``episode [R]`` (seed), ``s0 [R]``.
 
     Datasets may differ in how they were solved (e.g. the MILP time limit: only optimal solves are labelled
@@ -170,7 +168,9 @@ def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> d
                 if "labelled" not in z:
                     continue
                 keep = z["labelled"]
-                xs.append(z[kind][keep]), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                xs.append(z[kind][keep])
+                ys.append(z["labels"][keep])
+                s0s.append(z["s0"][keep])
                 eps.append(np.full(int(keep.sum()), int(z["seed"])))
     if not xs:
         raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records")

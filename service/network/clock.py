@@ -60,7 +60,7 @@ class Clock:
         t0 = self.origin_instant(day)
         base = np.datetime64(t0.replace(tzinfo=None), "s")
         lo, hi = (t0 + timedelta(seconds=int(x)) for x in (t.min(), t.max()))
-        off_lo, off_hi = lo.astimezone(self.zone).utcoffset(), hi.astimezone(self.zone).utcoffset()
+        off_lo, off_hi = (x.astimezone(self.zone).utcoffset() or timedelta(0) for x in (lo, hi))
         if off_lo == off_hi:
             local = base + (t + int(off_lo.total_seconds())).astype("timedelta64[s]")
             text = np.char.add(np.datetime_as_string(local, unit="s"), _offset(off_lo))

@@ -13,8 +13,16 @@ import pytest
 
 from service.api.codec import decision_from_body, state_to_body
 from service.api.problems import MAX_JSON_DEPTH, TYPES
-from service.api.schemas import (Health, ModelsOut, NetworkOut, Problem, ProblemType, Readiness,
-                                 RescheduleDecisionResponse, RescheduleResponse)
+from service.api.schemas import (
+    Health,
+    ModelsOut,
+    NetworkOut,
+    Problem,
+    ProblemType,
+    Readiness,
+    RescheduleDecisionResponse,
+    RescheduleResponse,
+)
 from service.api.version import API_VERSION
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant

@@ -1,17 +1,17 @@
 import copy
-import time
 import json
+import time
 
 import numpy as np
 import pytest
 
-from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
-from tests.control.control_support import FixedPredictor
 from service.api.codec import decision_from_body, integers_from_body, state_to_body
 from service.api.version import API_VERSION
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
+from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from tests.control.control_support import FixedPredictor
 
 PROBLEM = "application/problem+json"
 
@@ -27,7 +27,7 @@ def test_reschedule_answers_a_plant_state(client, tiny):
     b = r.json()
     assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
     assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
-    assert set(b["timings"]) == {"reduce", "infer", "solve", "persist", "total"}
+    assert set(b["timings"]) == {"convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
     P = tiny.lines[0].platforms
     line = b["schedule"]["lines"][0]
     assert np.shape(line["departure"]) == (P, HORIZON) and np.shape(line["departure_iso"]) == (P, HORIZON)

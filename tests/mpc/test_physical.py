@@ -19,8 +19,8 @@ from service.mpc.plant import Plant
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision
 from service.mpc.validation import Tolerances, validate_state
-from service.network.loader import load_case
 from service.network.demand import Demand
+from service.network.loader import load_case
 
 
 def randomised(network, seed: int, rng) -> Demand:
@@ -101,8 +101,8 @@ def with_line(state, **fields):
     return replace(state, lines=(replace(state.lines[0], **fields),) + state.lines[1:])
 
 
-def fields_of(net, state, tol=Tolerances()):
-    return {(v.field, v.index) for v in validate_state(net, state, tol)}
+def fields_of(net, state, tol=None):
+    return {(v.field, v.index) for v in validate_state(net, state, tol or Tolerances())}
 
 
 def test_the_good_state_is_clean(net, good):

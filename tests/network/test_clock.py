@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from service.errors import CaseError
-from service.network.loader import load_case
 from service.network.clock import Clock, zone
+from service.network.loader import load_case
 
 BEIJING = load_case("beijing").clock  # Asia/Shanghai, t = 0 at 04:00 local time
 
