@@ -1,4 +1,8 @@
-"""Answer sizes of the shipped Beijing example with the bundled ensemble: decision view <= 10 KB, full <= 60 KB gzip."""
+"""Answer sizes of the shipped Beijing example: decision view <= 10 KB, full view <= 60 KB gzip-compressed.
+
+Without an ensemble (the fallback ladder answers): the sizes do not depend on who found the schedule, apart from
+``provenance.attempts`` (about 110 bytes per ensemble member tried), and the test needs no torch.
+"""
 
 import json
 from pathlib import Path
@@ -14,10 +18,8 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def beijing(tmp_path_factory):
-    pytest.importorskip("torch")
     tmp = tmp_path_factory.mktemp("beijing")
-    models = Path(__file__).resolve().parents[2] / "models"
-    with make_client(tmp, f"sqlite:///{tmp / 'b.sqlite'}", case="beijing", horizon=40, models_dir=models,
+    with make_client(tmp, f"sqlite:///{tmp / 'b.sqlite'}", case="beijing", horizon=40, models_dir=tmp / "no-models",
                      budget_s=30.0, milp_fallback_s=10.0) as c:
         wait_ready(c, timeout=300)
         yield c

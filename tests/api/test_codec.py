@@ -56,11 +56,12 @@ def test_violations_map_to_the_request_line_index(tiny):
 
 
 def test_network_body_lists_the_shapes_a_client_sends(tiny):
-    b = network_body(tiny, HORIZON)
+    b = network_body(tiny, HORIZON).model_dump()  # the typed body (NetworkOut) the route answers
     line = b["lines"][0]
     P = tiny.lines[0].platforms
     assert b["horizon"] == HORIZON and line["shapes"]["rates"] == [P, HORIZON + 1] and line["shapes"]["units"] == [P, 2]
-    assert b["timetable"]["time_origin"] == tiny.timetable.time_origin
+    assert b["timetable"]["time_origin"] == tiny.timetable.time_origin == b["time_origin"]
+    assert b["time_zone"] == b["timetable"]["time_zone"] == "Asia/Shanghai"
 
 
 def test_integers_from_a_response_body(tiny):
