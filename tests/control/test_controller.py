@@ -139,3 +139,28 @@ def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
     assert ctl._basis[HORIZON] is kept  # only while there is none
     ctl.decide(plant_state)
     assert ctl._previous[HORIZON][0] == plant_state.s0 and ctl._basis[HORIZON] is not kept
+
+
+def test_a_staged_predictor_is_timed_by_stage(tiny, plant_state):
+    """The reduction and the networks are timed apart; a predictor without stages has reduce = 0.
+
+    The clock is a counter (one tick per reading), so the stage of the reduction is exactly one tick."""
+    calls = []
+    ticks = itertools.count()
+
+    class Staged(FixedPredictor):
+        def reduce(self, state):
+            calls.append("reduce")
+            return np.zeros(3)
+
+        def infer(self, x):
+            calls.append("infer")
+            return list(self.candidates)
+
+        def predict(self, state):  # not used when the stages exist
+            raise AssertionError("predict called")
+
+    res = Controller(tiny, Staged(tiny, [2]), clock=lambda: float(next(ticks))).decide(plant_state)
+    assert calls == ["reduce", "infer"] and res.source == "network:0" and res.timings["reduce"] == 1.0
+    plain = Controller(tiny, FixedPredictor(tiny, [2])).decide(plant_state)
+    assert plain.timings["reduce"] == 0.0 and plain.source == "network:0"
