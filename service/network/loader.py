@@ -9,6 +9,7 @@ every key and raises :class:`CaseError` naming the key path and the bad value.
 from __future__ import annotations
 
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ import yaml
 
 from service.errors import CaseError
 from service.network.case import Cost, Line, Network, Operations, Timetable, TransferLink, parse_hhmm
+from service.network.clock import zone
 
 DATA = resources.files("service.network") / "data"
 CASES = ("beijing", "tiny")
@@ -38,7 +40,16 @@ def load_case(name_or_path: str | Path = "beijing") -> Network:
         raise CaseError(f"{path}: not valid YAML: {exc}") from exc
     import hashlib
 
-    return build_network(raw, source=str(path), digest=hashlib.sha256(raw_bytes).hexdigest())
+    return build_network(raw, source=str(path), digest=hashlib.sha256(_model_bytes(raw_bytes)).hexdigest())
+
+
+def _model_bytes(raw_bytes: bytes) -> bytes:
+    """The case file's bytes without its ``time_zone`` line: the digest that datasets and ensembles are made for.
+
+    The zone names the clock of the answer's ISO times and enters no number of the model, so naming or changing
+    it keeps every dataset and ensemble of the case valid.
+    """
+    return re.sub(rb"(?m)^[ \t]*time_zone:[^\n]*\n", b"", raw_bytes, count=1)
 
 
 def _get(d: Any, key: str, where: str, kind: type | tuple = (int, float), check=None, desc: str = ""):
@@ -88,7 +99,9 @@ def build_network(raw: Any, source: str = "<memory>", digest: str = "") -> Netwo
         services=int(_get(tt_raw, "services", "timetable", int, pos, "a positive integer")),
         time_origin=str(_get(tt_raw, "time_origin", "timetable", str)),
         origin_s=parse_hhmm(str(_get(tt_raw, "time_origin", "timetable", str)), "timetable.time_origin"),
+        time_zone=str(_get(tt_raw, "time_zone", "timetable", str)) if "time_zone" in tt_raw else "UTC",
     )
+    zone(tt.time_zone)
     op_raw = _get(raw, "operations", "case", dict)
     units = _pair(op_raw, "units_range", "operations", int, lambda v: v[0] >= 1, "integers 1 <= lo <= hi")
     band = _pair(op_raw, "running_band", "operations", check=lambda v: 0 < v[0] <= 1 <= v[1], desc="0 < lo <= 1 <= hi")

@@ -95,11 +95,15 @@ def test_parallel_top_k_returns_the_cheapest_feasible(tiny, plant_state):
 
 
 def test_shift_uses_the_previous_answer_of_the_previous_step(tiny, plant_state):
-    import dataclasses
+    from service.mpc.episode import EpisodeSpec, scenario
+    from service.mpc.plant import Plant
 
+    spec = EpisodeSpec.draw(tiny, 0)  # the plant of plant_state: the next step's state is one it produces
+    plant = Plant(tiny, scenario(tiny, spec)[0], spec.s0, spec.depot)
     ctl = Controller(tiny, EmptyEnsemble())
     first = ctl.decide(plant_state)
-    nxt = dataclasses.replace(plant_state, s0=plant_state.s0 + 1)
+    plant.apply(first.decision())
+    nxt = plant.state(HORIZON)
     prev_units = first.result.integers.units[0]
     second = ctl.decide(nxt)
     if second.source == SHIFT:
@@ -139,3 +143,28 @@ def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
     assert ctl._basis[HORIZON] is kept  # only while there is none
     ctl.decide(plant_state)
     assert ctl._previous[HORIZON][0] == plant_state.s0 and ctl._basis[HORIZON] is not kept
+
+
+def test_a_staged_predictor_is_timed_by_stage(tiny, plant_state):
+    """The reduction and the networks are timed apart; a predictor without stages has reduce = 0.
+
+    The clock is a counter (one tick per reading), so the stage of the reduction is exactly one tick."""
+    calls = []
+    ticks = itertools.count()
+
+    class Staged(FixedPredictor):
+        def reduce(self, state):
+            calls.append("reduce")
+            return np.zeros(3)
+
+        def infer(self, x):
+            calls.append("infer")
+            return list(self.candidates)
+
+        def predict(self, state):  # not used when the stages exist
+            raise AssertionError("predict called")
+
+    res = Controller(tiny, Staged(tiny, [2]), clock=lambda: float(next(ticks))).decide(plant_state)
+    assert calls == ["reduce", "infer"] and res.source == "network:0" and res.timings["reduce"] == 1.0
+    plain = Controller(tiny, FixedPredictor(tiny, [2])).decide(plant_state)
+    assert plain.timings["reduce"] == 0.0 and plain.source == "network:0"
