@@ -82,6 +82,13 @@ class _Builder:
     rlo: list = field(default_factory=list)
     rhi: list = field(default_factory=list)
     nrow: int = 0
+    fixed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # columns fixed by their bounds
+
+    def fix_known(self) -> None:
+        """Mark the columns created so far whose bounds fix them; :meth:`block` then leaves out rows made only of
+        such columns (docs/model.md (9)): they constrain nothing the controller decides, and with measured or
+        rounded history values they would make the LP infeasible over a gap no decision can close."""
+        self.fixed = np.concatenate(self.lower) == np.concatenate(self.upper)
 
     def columns(self, shape, lower, upper) -> np.ndarray:
         n = int(np.prod(shape))
@@ -96,13 +103,21 @@ class _Builder:
         lo = np.asarray(lo, float).ravel()
         hi = np.asarray(hi, float)
         hi = np.full(lo.size, float(hi)) if hi.ndim == 0 else hi.ravel()
+        terms = [(np.asarray(col).ravel(), np.asarray(coef, float)) for col, coef in terms]
+        known = np.full(lo.size, self.fixed.size > 0)
+        for col, _ in terms:
+            if self.fixed.size:
+                inside = col < self.fixed.size  # columns made after fix_known (z of (26)) are never fixed
+                known &= inside & self.fixed[np.where(inside, col, 0)]
+        if known.any():
+            keep = ~known
+            lo, hi = lo[keep], hi[keep]
+            terms = [(col[keep], coef if coef.ndim == 0 else coef.ravel()[keep]) for col, coef in terms]
         R = lo.size
         if R == 0:
             return
         rows = np.arange(self.nrow, self.nrow + R)
         for col, coef in terms:
-            col = np.asarray(col).ravel()
-            coef = np.asarray(coef, float)
             self.rows.append(rows)
             self.cols.append(col)
             self.vals.append(np.full(col.size, float(coef)) if coef.ndim == 0 else coef.ravel())
@@ -166,7 +181,15 @@ def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref:
     d_hi[:, N - 1] = np.minimum(d_hi[:, N - 1], ls.planned_arrival[:, 0] - t_ref - ops.headway_min)
     cols = {}
     cols["d"] = b.columns((P, N), *bounds(dpre, d_hi, ls.departure - t_ref))
-    cols["a"] = b.columns((P, N), *bounds(-INF, INF, ls.arrival - t_ref))
+    # A free arrival whose run left p - 1 as a history service is known: d + r of that service (15), fixed here
+    # so that rows between it and other history columns are recognised as known (docs/model.md (9)).
+    up = k_all[None, :] - ln.delta[:, None]  # [P, N] local service of the same run at p - 1
+    known = free[None, :] & (up >= 0) & (up < HISTORY) & (np.arange(P)[:, None] >= 1)
+    pk, kk = np.nonzero(known)
+    a_known = np.full((P, N), np.nan)
+    a_known[pk, kk] = ls.departure[pk - 1, up[pk, kk]] + ls.running[pk - 1, up[pk, kk]] - t_ref
+    a_lo, a_hi = bounds(-INF, INF, ls.arrival - t_ref)
+    cols["a"] = b.columns((P, N), np.where(known, a_known, a_lo), np.where(known, a_known, a_hi))
     rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
     rmax = np.broadcast_to(ln.running_max[:, None], (P, N))
     cols["r"] = b.columns((P, N), *bounds(rmin, rmax, ls.running))
@@ -321,6 +344,7 @@ def build_problem(network: Network, state: MpcState) -> Problem:
     for m in range(len(network.lines)):
         layouts.append(_line_columns(b, network, m, state, t_ref))
     lo_flat, hi_flat = np.concatenate(b.lower), np.concatenate(b.upper)
+    b.fix_known()
     cost_terms, offset = [], 0.0
     for m in range(len(network.lines)):
         terms, const = _line_rows(b, network, m, state, layouts, lo_flat, hi_flat, t_ref)
