@@ -117,7 +117,7 @@ class Controller:
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
         check_state(self.network, state, cfg.tolerances)  # the one validation of this state: StateError on misuse
         t_valid = clock()
-        problem, _ = assemble(self.network, state)
+        problem, _ = assemble(self.network, state, cfg.tolerances)
         session = LpSession.assembled(problem, cfg.highs_threads)
         if cfg.warm_across_requests:
             with self._lock:

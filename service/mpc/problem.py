@@ -21,6 +21,7 @@ import numpy as np
 from service.errors import StateError
 from service.mpc.results import LineSchedule
 from service.mpc.state import HISTORY, Integers, MpcState
+from service.mpc.validation import Tolerances
 from service.network.case import Line, Network
 
 EPS = 1e-3  # s, margin for strict time inequalities
@@ -160,8 +161,10 @@ def compositions(line: Line, units_hist: np.ndarray, N: int) -> tuple[np.ndarray
     return comp_col, np.where(comp_col < 0, known, 0).astype(int)
 
 
-def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref: float) -> LineLayout:
-    """Columns of line ``m`` with their bounds (history fixed), and its planned departures."""
+def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref: float,
+                  slack_s: float, reduce_history: bool) -> LineLayout:
+    """Columns of line ``m`` with their bounds (history fixed, known arrivals projected within ``slack_s``), and
+    its planned departures."""
     ops, tt = network.operations, network.timetable
     ln, ls = network.lines[m], state.lines[m]
     N, K, T = state.horizon, state.horizon - HISTORY, tt.interval
@@ -184,10 +187,18 @@ def _line_columns(b: _Builder, network: Network, m: int, state: MpcState, t_ref:
     # A free arrival whose run left p - 1 as a history service is known: d + r of that service (15), fixed here
     # so that rows between it and other history columns are recognised as known (docs/model.md (9)).
     up = k_all[None, :] - ln.delta[:, None]  # [P, N] local service of the same run at p - 1
-    known = free[None, :] & (up >= 0) & (up < HISTORY) & (np.arange(P)[:, None] >= 1)
+    known = free[None, :] & (up >= 0) & (up < HISTORY) & (np.arange(P)[:, None] >= 1) & reduce_history
     pk, kk = np.nonzero(known)
     a_known = np.full((P, N), np.nan)
     a_known[pk, kk] = ls.departure[pk - 1, up[pk, kk]] + ls.running[pk - 1, up[pk, kk]] - t_ref
+    # Measured (or rounded) history may put a known arrival a little too late for the minimum dwell before the
+    # latest allowed departure (12), (10), or too early for the headway after the earliest departure of the
+    # service before (13). Within the validator's slack it is moved to the nearest arrival that admits a schedule;
+    # a consistent state (one the LP produced) is not moved at all.
+    prev_lo = np.full((P, N), -INF)
+    prev_lo[:, HISTORY + 1:] = dpre[:, HISTORY:-1] + ops.headway_min
+    projected = np.minimum(np.maximum(a_known, prev_lo), d_hi - ops.dwell_min)
+    a_known = np.where(np.abs(projected - a_known) <= slack_s, projected, a_known)
     a_lo, a_hi = bounds(-INF, INF, ls.arrival - t_ref)
     cols["a"] = b.columns((P, N), np.where(known, a_known, a_lo), np.where(known, a_known, a_hi))
     rmin = np.broadcast_to(ln.running_min[:, None], (P, N))
@@ -333,8 +344,14 @@ def _line_rows(b: _Builder, network: Network, m: int, state: MpcState, layouts: 
     return cost_terms, offset
 
 
-def build_problem(network: Network, state: MpcState) -> Problem:
+def build_problem(network: Network, state: MpcState, slack_s: float = Tolerances().operating_s,
+                  reduce_history: bool = True) -> Problem:
     """Assemble the joint MILP of all lines for ``state`` (the state is assumed validated).
+
+    ``slack_s`` is the validator's slack on measured times (``Tolerances.operating_s``): a known arrival is moved
+    by at most that much to admit a schedule, so a state the validator accepts is not made infeasible by it.
+    ``reduce_history=False`` builds the model without the history reduction of docs/model.md (9) (known arrivals
+    as rows, rows of fixed columns kept): the same optimum on a consistent state, kept to show exactly that.
 
     Columns of every line come first, so that transfer rows can reference another line's arrivals.
     """
@@ -342,9 +359,10 @@ def build_problem(network: Network, state: MpcState) -> Problem:
     b = _Builder()
     layouts = []
     for m in range(len(network.lines)):
-        layouts.append(_line_columns(b, network, m, state, t_ref))
+        layouts.append(_line_columns(b, network, m, state, t_ref, slack_s, reduce_history))
     lo_flat, hi_flat = np.concatenate(b.lower), np.concatenate(b.upper)
-    b.fix_known()
+    if reduce_history:
+        b.fix_known()
     cost_terms, offset = [], 0.0
     for m in range(len(network.lines)):
         terms, const = _line_rows(b, network, m, state, layouts, lo_flat, hi_flat, t_ref)

@@ -14,14 +14,14 @@ from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem
 from service.mpc.results import MpcResult
 from service.mpc.state import Integers, MpcState
-from service.mpc.validation import check_state
+from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 
-def assemble(network: Network, state: MpcState) -> tuple[Problem, float]:
-    """The problem of a validated state and the seconds its assembly took."""
+def assemble(network: Network, state: MpcState, tolerances: Tolerances = Tolerances()) -> tuple[Problem, float]:
+    """The problem of a state validated with ``tolerances`` and the seconds its assembly took."""
     t0 = time.perf_counter()
-    problem = build_problem(network, state)
+    problem = build_problem(network, state, tolerances.operating_s)
     return problem, time.perf_counter() - t0
 
 
