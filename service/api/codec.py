@@ -166,16 +166,15 @@ def decision_from_body(network: Network, body: dict) -> Decision:
 
 # ------------------------------------------------------------------------------------------------ responses
 
-TIME_DECIMALS = 8  # times and durations in answers are rounded to 1e-8 s (see round_times)
+TIME_DECIMALS = 3  # times and durations in answers are rounded to 1e-3 s (see round_times)
 
 
 def round_times(a) -> list:
-    """Seconds rounded to ``TIME_DECIMALS`` (10 ns) as nested lists: the LP's noise (``8639.999999999``) goes.
+    """Seconds rounded to ``TIME_DECIMALS`` (1 ms) as nested lists: the LP's noise (``8639.999999999``) goes.
 
-    Not coarser: the next state's LP takes the applied times as fixed history, and rows that the previous LP left
-    tight stay tight, so a perturbation above HiGHS's feasibility tolerance (1e-7) makes it infeasible. Rounding
-    the decision to 1e-6 s did that to the second Beijing state of ``tests/integration``; 1e-8 s is a tenth of
-    the tolerance. A dispatch system that applies whole seconds needs slack in the model (docs/service.md).
+    A dispatch system that applies and reports these times (or whole seconds) keeps the next state solvable: the
+    LP leaves out rows made only of history values and projects known arrivals within the validator's slack
+    (docs/model.md (9); ``tests/mpc/test_resolution.py`` runs closed loops reported at 1 s, 1e-3 s and 1e-6 s).
     """
     return np.round(np.asarray(a, float), TIME_DECIMALS).tolist()
 

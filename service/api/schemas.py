@@ -136,7 +136,7 @@ class LineDecision(_Out):
     line: str
     trip: list[TripId] = Field(description="the trip leaving each platform now (local service 2); axes [P]")
     departure: list[float] = Field(description="departure of that trip from platform p (s from the time origin, "
-                                               "rounded to 1e-8 s); axes [P]")
+                                               "rounded to 1e-3 s); axes [P]")
     departure_iso: list[Iso] = Field(description="the same as local ISO 8601 times with UTC offset; axes [P]")
     arrival: list[float] = Field(description="arrival (s); axes [P]")
     running: list[float] = Field(description="running time to p+1 (s); axes [P]")
@@ -148,7 +148,7 @@ class LineScheduleOut(_Out):
     line: str
     first_service: list[int] = Field(description="global service index of local service 0 per platform; axes [P]")
     trip: list[list[TripId]] = Field(description="trip id of the run serving (p, k); axes [P, N]")
-    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1e-8 s); axes [P, N]")
+    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1e-3 s); axes [P, N]")
     arrival: list[list[float]] = Field(description="rescheduled arrivals (s); axes [P, N]")
     departure_iso: list[list[Iso]] = Field(description="departures as local ISO times with offset; axes [P, N]")
     arrival_iso: list[list[Iso]] = Field(description="arrivals as local ISO times with offset; axes [P, N]")

@@ -20,7 +20,6 @@ from service.mpc.problem import EPS, build_problem
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision
 from service.mpc.validation import Tolerances, validate_state
-from service.network.loader import load_case
 
 
 def reported(network, problem, decision: Decision, resolution: float) -> Decision:
