@@ -52,8 +52,9 @@ def planned(network: Network, line: int, J: int) -> tuple[np.ndarray, np.ndarray
     return tt.first_departure + tt.interval * np.arange(J + 1)[None, :] + start[:, None], nominal
 
 
-def check_timeline(network: Network, line: int, tl: Timeline) -> list[Violation]:
-    """Times, compositions and boarding of the decided services (no depot rule: see the two entry points)."""
+def check_timeline(network: Network, line: int, tl: Timeline, tol: float = TOL) -> list[Violation]:
+    """Times, compositions and boarding of the decided services (no depot rule: see the two entry points);
+    ``tol`` is the slack of every comparison (coarser for times applied at a dispatch system's resolution)."""
     ln, ops = network.lines[line], network.operations
     P, J = tl.departure.shape
     dpre, nominal = planned(network, line, J)
@@ -67,21 +68,21 @@ def check_timeline(network: Network, line: int, tl: Timeline) -> list[Violation]
     d, a, r, u = tl.departure, tl.arrival, tl.running, tl.units
     with np.errstate(invalid="ignore"):
         flag(np.isnan(d) | np.isnan(a) | np.isnan(r) | np.isnan(u), "missing", lambda p, j: "time or units unknown")
-        flag(d < dpre[:, :J] - TOL, "departure before schedule", lambda p, j: f"{d[p, j]:.3f} < {dpre[p, j]:.3f}")
-        flag(d >= dpre[:, 1:] - TOL * 0, "departure not before the next scheduled", lambda p, j: f"{d[p, j]:.3f} >= {dpre[p, j + 1]:.3f}")
-        flag(d - a < ops.dwell_min - TOL, "dwell below minimum", lambda p, j: f"{d[p, j] - a[p, j]:.3f} s")
+        flag(d < dpre[:, :J] - tol, "departure before schedule", lambda p, j: f"{d[p, j]:.3f} < {dpre[p, j]:.3f}")
+        flag(d >= dpre[:, 1:] - 0.0, "departure not before the next scheduled", lambda p, j: f"{d[p, j]:.3f} >= {dpre[p, j + 1]:.3f}")
+        flag(d - a < ops.dwell_min - tol, "dwell below minimum", lambda p, j: f"{d[p, j] - a[p, j]:.3f} s")
         head = np.full((P, J), np.inf)
         head[:, 1:] = a[:, 1:] - d[:, :-1]  # headway ahead of service j
         nxt = np.full((P, J), np.inf)
         nxt[:, :-1] = head[:, 1:]  # headway behind service j
-        flag((head < ops.headway_min - TOL) | (nxt < ops.headway_min - TOL), "headway below minimum",
+        flag((head < ops.headway_min - tol) | (nxt < ops.headway_min - tol), "headway below minimum",
              lambda p, j: f"{min(head[p, j], nxt[p, j]):.3f} s")
         lo, hi = ops.running_band
-        band = (r < lo * nominal[:, None] - TOL) | (r > hi * nominal[:, None] + TOL)
+        band = (r < lo * nominal[:, None] - tol) | (r > hi * nominal[:, None] + tol)
         band[P - 1] = False
         flag(band, "running time outside band", lambda p, j: f"{r[p, j]:.3f} not in [{lo * nominal[p]:.3f}, {hi * nominal[p]:.3f}]")
         prop = np.zeros((P, J), bool)
-        prop[1:] = np.abs(a[1:] - (d[:-1] + r[:-1])) > TOL
+        prop[1:] = np.abs(a[1:] - (d[:-1] + r[:-1])) > tol
         flag(prop, "arrival != upstream departure + running", lambda p, j: f"{a[p, j]:.3f} vs {d[p - 1, j] + r[p - 1, j]:.3f}")
         urange = (u < ops.units_min) | (u > ops.units_max) | (u != np.round(u))
         urange[P - 1] = False
@@ -92,9 +93,9 @@ def check_timeline(network: Network, line: int, tl: Timeline) -> list[Violation]
         const[:] = (ref != low)[None, :] & ~np.isnan(u)
         flag(const, "composition changes along the run", lambda p, j: f"units {np.unique(u[~np.isnan(u[:, j]), j])}")
         cap = ops.unit_capacity * np.where(np.arange(P)[:, None] == P - 1, 0.0, u)
-        flag(tl.boarded > cap + TOL, "boarding above capacity", lambda p, j: f"{tl.boarded[p, j]:.3f} > {cap[p, j]:.3f}")
-        flag(tl.boarded > tl.before + TOL, "boarding above waiting", lambda p, j: f"{tl.boarded[p, j]:.3f} > {tl.before[p, j]:.3f}")
-        flag(tl.boarded < -TOL, "negative boarding", lambda p, j: f"{tl.boarded[p, j]:.3f}")
+        flag(tl.boarded > cap + tol, "boarding above capacity", lambda p, j: f"{tl.boarded[p, j]:.3f} > {cap[p, j]:.3f}")
+        flag(tl.boarded > tl.before + tol, "boarding above waiting", lambda p, j: f"{tl.boarded[p, j]:.3f} > {tl.before[p, j]:.3f}")
+        flag(tl.boarded < -tol, "negative boarding", lambda p, j: f"{tl.boarded[p, j]:.3f}")
     return out
 
 
@@ -129,8 +130,9 @@ def check_window(network: Network, state, result) -> list[Violation]:
     return out
 
 
-def check_plant(network: Network, plant) -> list[Violation]:
-    """Check every service a controller decided in the plant, and the physical depot stock over the day."""
+def check_plant(network: Network, plant, tol: float = TOL) -> list[Violation]:
+    """Check every service a controller decided in the plant, and the physical depot stock over the day; ``tol`` as
+    in :func:`check_timeline` (a plant that applied rounded answers needs their resolution)."""
     out = []
     T_roll = network.operations.t_roll
     for m, ln in enumerate(network.lines):
@@ -139,7 +141,7 @@ def check_plant(network: Network, plant) -> list[Violation]:
         dec = rec.applied
         units = np.where(np.isnan(rec.departure), np.nan, rec.units.astype(float))
         tl = Timeline(rec.departure, rec.arrival, rec.running, units, rec.before, rec.boarded, dec)
-        out += check_timeline(network, m, tl)
+        out += check_timeline(network, m, tl, tol)
         ok0, okP = ~np.isnan(rec.departure[0]), ~np.isnan(rec.departure[P - 1])
         # Units are back at departure from P-1 plus t_roll; a return at the very instant of a dispatch counts.
         events = sorted([(t, 0, u) for t, u in zip(rec.departure[P - 1][okP] + T_roll, rec.units[P - 1][okP])] +

@@ -12,6 +12,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from service.api.codec import TIME_DECIMALS
 from tests.ports import free_port
 
 REPO = Path(__file__).resolve().parents[2]
@@ -63,8 +64,9 @@ class Server:
             self.proc = None
 
 
-def check_schedule(network, answer: dict, tol: float = 1e-4) -> None:
-    """Independent checks of a returned schedule against the operating rules (not the solver's model).
+def check_schedule(network, answer: dict, tol: float = 1e-4 + 10.0 ** -TIME_DECIMALS) -> None:
+    """Independent checks of a returned schedule against the operating rules (not the solver's model), within
+    the two roundings to ``TIME_DECIMALS`` of a difference of answered times.
 
     Dwell >= dwell_min, headway (next arrival after this departure) >= headway_min, running time within the
     band, compositions in range and constant along a run, and the decision equals local service 2.

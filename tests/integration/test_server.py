@@ -11,13 +11,14 @@ import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
 from tests.integration.server_support import REPO, Server, check_schedule
-from service.api.codec import decision_from_body, state_to_body
+from service.api.codec import TIME_DECIMALS, decision_from_body, state_to_body
 from service.mpc.checker import check_plant
 from service.mpc.episode import EpisodeSpec, applied_cost, scenario
 from service.mpc.plant import Plant
 from service.network.loader import load_case
 
 HORIZON = 10
+APPLIED_TOL = 1e-5 + 10.0 ** -TIME_DECIMALS  # the checker's slack on a plant that applied the API's rounded times
 KEY = "integration-key"
 GRACEFUL = (0, -15)  # uvicorn shuts down gracefully, then re-raises SIGTERM
 
@@ -66,7 +67,8 @@ def test_closed_loop_through_the_api(api):
         assert ans["status"] == "ok" and ans["s0"] == state.s0
         check_schedule(net, ans)
         applied = plant.apply(decision_from_body(net, ans))
-        assert check_plant(net, plant) == []  # the independent checker on every realised service
+        # the independent checker on every realised service, at the resolution the API answers in
+        assert check_plant(net, plant, tol=APPLIED_TOL) == []
         assert np.isfinite(applied_cost(net, plant, applied))
     after = metrics(api)
     ok = (("outcome", "ok"),)
@@ -169,7 +171,7 @@ def test_beijing_two_steps(tmp_path):
                 assert r.status_code == 200 and r.json()["status"] == "ok", r.text[:500]
                 check_schedule(net, r.json())
                 plant.apply(decision_from_body(net, r.json()))
-                assert check_plant(net, plant) == []
+                assert check_plant(net, plant, tol=APPLIED_TOL) == []
     finally:
         s.stop()
 
