@@ -29,16 +29,21 @@ ENV PATH=/opt/venv/bin:$PATH
 
 # torch first and from the PyTorch CPU wheel index (for torch only): the PyPI wheel of the same version pulls
 # several GB of CUDA libraries that this service never uses. The version is the one pinned in pyproject.toml;
-# `pip install .` below then finds torch==2.13.0 (local version 2.13.0+cpu) already satisfied.
+# the lock below names the same build (torch==2.13.0+cpu), already satisfied.
 ARG TORCH_VERSION=2.13.0
 RUN pip install --index-url https://download.pytorch.org/whl/cpu "torch==${TORCH_VERSION}"
 
-# The package (its case data ships inside service/) with the PostgreSQL driver. Not editable: the source tree
-# is not copied to the final image.
+# Dependencies from the lock, before any code: this layer is rebuilt only when the lock changes, not on every
+# code edit. --no-deps: exactly what the lock names (serving plus the PostgreSQL driver), nothing else.
 WORKDIR /src
+COPY requirements/serve.txt ./requirements/serve.txt
+RUN pip install --no-deps -r requirements/serve.txt
+
+# The package (its case data ships inside service/) with the PostgreSQL driver; its dependencies are all in the
+# lock already (--no-deps, then pip check says so). Not editable: the source tree is not copied to the final image.
 COPY pyproject.toml README.md ./
 COPY service ./service
-RUN pip install ".[postgres]" && pip check
+RUN pip install --no-deps ".[postgres]" && pip check
 
 # -------------------------------------------------------------------------------------------- runtime
 FROM ${PYTHON_IMAGE} AS runtime
@@ -56,7 +61,6 @@ ENV PATH=/opt/venv/bin:$PATH \
     OMP_NUM_THREADS=1 \
     MKL_NUM_THREADS=1 \
     OPENBLAS_NUM_THREADS=1 \
-    MPLCONFIGDIR=/tmp/matplotlib \
     RESCHED_HOST=0.0.0.0 \
     RESCHED_PORT=8000 \
     RESCHED_DATA_DIR=/var/lib/resched \

@@ -1,34 +1,61 @@
 # One command to set up and run, one to set up and test (see README.md).
+#
+# `make run` installs what serving needs (requirements/serve.txt: the package's dependencies and the PostgreSQL
+# driver); `make test` installs everything (requirements/all.txt: every extra). Both install the lock with
+# --no-deps, so nothing outside it (a CUDA torch, its nvidia-* libraries) can come in, then the package itself.
+# torch goes first, pinned: the CPU build (2.13.0+cpu) that the lock names. `make lock` regenerates the locks.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= dev,ray,postgres,nlp
+TORCH := torch==2.13.0
+SERVE_LOCK := requirements/serve.txt
+ALL_LOCK := requirements/all.txt
+LOCK_OPTS := --quiet --allow-unsafe --strip-extras --no-emit-index-url --no-emit-find-links --no-emit-trusted-host
 
-.PHONY: install run serve simulate test bench clean
+.PHONY: install install-all run serve simulate test bench lock clean
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	# torch first, pinned: a looser requirement would pull a multi-GB CUDA build
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e ".[$(EXTRAS)]"
+
+# $(1): the lock file
+define install_lock
+	$(BIN)/pip install --quiet $(TORCH)
+	$(BIN)/pip install --quiet --no-deps -r $(1)
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/pip check
+endef
+
+$(BIN)/.installed-serve: pyproject.toml $(SERVE_LOCK) | $(BIN)/python
+	$(call install_lock,$(SERVE_LOCK))
 	touch $@
 
-install: $(BIN)/.installed
+$(BIN)/.installed-all: pyproject.toml $(ALL_LOCK) | $(BIN)/python
+	$(call install_lock,$(ALL_LOCK))
+	touch $@ $(BIN)/.installed-serve
+
+install: $(BIN)/.installed-serve
+
+install-all: $(BIN)/.installed-all
 
 run: serve
 
 serve: install
 	$(BIN)/resched serve --host 127.0.0.1 --port 8000
 
-simulate: install
+simulate: install-all
 	$(BIN)/resched simulate --controller milp --case beijing --steps 3 --seed 0 --out out/simulate
 
-test: install
+test: install-all
 	$(BIN)/python -m pytest -q
 
-bench: install
+bench: install-all
 	$(BIN)/python -m bench.mpc
+
+# Needs pip-tools (the dev extra). The locks are for CPython 3.11 on Linux x86_64, resolved with torch's CPU build.
+lock: install-all
+	CUSTOM_COMPILE_COMMAND="make lock" $(BIN)/pip-compile $(LOCK_OPTS) --extra postgres -o $(SERVE_LOCK) pyproject.toml
+	CUSTOM_COMPILE_COMMAND="make lock" $(BIN)/pip-compile $(LOCK_OPTS) --all-extras -o $(ALL_LOCK) pyproject.toml
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

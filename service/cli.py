@@ -29,9 +29,22 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+# Packages of the extras that only offline commands use (pyproject.toml); `make run` does not install them.
+EXTRA_OF = {"matplotlib": "offline", "tqdm": "offline", "ray": "ray", "casadi": "nlp", "psycopg": "postgres",
+            "pytest": "dev", "hypothesis": "dev"}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except ModuleNotFoundError as exc:
+        extra = EXTRA_OF.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"resched {args.command}: needs {exc.name!r} from the {extra!r} extra: "
+              f"pip install -e '.[{extra}]' (make test installs every extra)", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -2,19 +2,31 @@
 
 :func:`load_settings` turns a pydantic validation error into :class:`SettingsError` whose message names the
 environment variable and the bad value, so a misconfigured deployment fails at start-up with something useful.
+It is strict: a ``RESCHED_*`` variable that is no setting (a typo such as ``RESCHED_BUGDET_S``) stops start-up
+with the closest valid name, instead of being silently ignored.
 """
 
 from __future__ import annotations
 
+import difflib
+import os
+from collections.abc import Mapping
 from pathlib import Path
 
-from pydantic import AliasChoices, Field, SecretStr, ValidationError, model_validator
+from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.errors import ReschedError
 
 REPO = Path(__file__).resolve().parents[1]
 ENV_PREFIX = "RESCHED_"
+#: ``RESCHED_*`` names that are not settings of the service: docker-compose's (image, published address), the
+#: PostgreSQL binaries of the test server, and anything under ``RESCHED_TEST_`` (test harness).
+NOT_SETTINGS = frozenset({"RESCHED_IMAGE", "RESCHED_PUBLISH", "RESCHED_PG_BINDIR"})
+NOT_SETTINGS_PREFIX = "RESCHED_TEST_"
+#: The API key of .env.example: a deployment that copied the example without replacing it must not start.
+API_KEY_PLACEHOLDER = "change-me"
+API_KEY_MIN_LENGTH = 16
 
 
 class SettingsError(ReschedError, ValueError):
@@ -46,8 +58,10 @@ class Settings(BaseSettings):
     warm_across_requests: bool = Field(True, description="start each request's first LP from the previous request's basis")
 
     # --- the API
-    api_key: SecretStr | None = Field(None, description="when set, POST requires it in X-API-Key or Authorization: Bearer")
-    protect_reads: bool = Field(False, description="when set with api_key, GET endpoints other than health/metrics need it too")
+    api_key: SecretStr | None = Field(None, description="when set, every endpoint but /healthz, /readyz and /metrics "
+                                      f"requires it in X-API-Key or Authorization: Bearer; at least {API_KEY_MIN_LENGTH} characters")
+    protect_reads: bool = Field(True, description="with api_key: GET endpoints need the key too; false opens them "
+                                "(/healthz, /readyz, /metrics are always open)")
     max_body_bytes: int = Field(4_000_000, ge=1024, description="request bodies above this size are refused with 413")
     max_concurrency: int = Field(2, ge=1, le=64, description="control calls at once; more get 429 at once")
     migrate_on_startup: bool = Field(True, description="run Alembic migrations to head at start-up")
@@ -58,6 +72,20 @@ class Settings(BaseSettings):
     shadow_milp: bool = Field(False, description="solve the MILP in the background after each answer and export the gap")
     shadow_time_limit_s: float = Field(60.0, gt=0, le=3600, description="time limit of a shadow MILP (s)")
     shadow_mip_gap: float = Field(1e-3, gt=0, lt=1, description="mip_rel_gap of a shadow MILP")
+
+    @field_validator("api_key")
+    @classmethod
+    def _strong_key(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is None:
+            return v
+        key = v.get_secret_value()
+        if key == API_KEY_PLACEHOLDER:
+            raise ValueError(f"the placeholder {API_KEY_PLACEHOLDER!r} of .env.example; generate a key, e.g. "
+                             "python -c 'import secrets; print(secrets.token_urlsafe(32))'")
+        if len(key) < API_KEY_MIN_LENGTH:
+            raise ValueError(f"{len(key)} characters, at least {API_KEY_MIN_LENGTH} needed; generate one, e.g. "
+                             "python -c 'import secrets; print(secrets.token_urlsafe(32))'")
+        return v
 
     @model_validator(mode="after")
     def _budgets(self) -> "Settings":
@@ -73,8 +101,35 @@ class Settings(BaseSettings):
         return f"sqlite:///{(self.data_dir / 'resched.sqlite').as_posix()}"
 
 
+def env_names() -> frozenset[str]:
+    """Every environment variable a setting reads (``RESCHED_<FIELD>`` and the aliases)."""
+    names = {ENV_PREFIX + name.upper() for name in Settings.model_fields}
+    for f in Settings.model_fields.values():
+        if isinstance(f.validation_alias, AliasChoices):
+            names |= {str(c).upper() for c in f.validation_alias.choices}
+    return frozenset(names)
+
+
+def unknown_variables(environ: Mapping[str, str]) -> list[str]:
+    """``RESCHED_*`` names of ``environ`` that are no setting, each with the closest valid one when there is one."""
+    valid = sorted(n for n in env_names() if n.startswith(ENV_PREFIX))
+    out = []
+    for name in sorted(environ):
+        upper = name.upper()
+        if not upper.startswith(ENV_PREFIX) or upper in valid or upper in NOT_SETTINGS \
+                or upper.startswith(NOT_SETTINGS_PREFIX):
+            continue
+        close = difflib.get_close_matches(upper, valid, n=1, cutoff=0.6)
+        out.append(f"{name}: not a setting" + (f"; did you mean {close[0]}?" if close else
+                                                 " (see docs/service.md, Settings)"))
+    return out
+
+
 def load_settings(**overrides) -> Settings:
-    """Read the environment (``overrides`` win); raise :class:`SettingsError` naming each bad variable."""
+    """Read the environment (``overrides`` win); raise :class:`SettingsError` naming each bad or unknown variable."""
+    unknown = unknown_variables(os.environ)
+    if unknown:
+        raise SettingsError("; ".join(unknown))
     try:
         return Settings(**overrides)
     except ValidationError as exc:

@@ -5,10 +5,13 @@ from __future__ import annotations
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
+from fastapi.responses import HTMLResponse, JSONResponse
 
 from service.api import problems
 from service.api.codec import state_to_body
+from service.api.deps import ReadAuth
 from service.api.middleware import BodyLimit
 from service.api.routes import router
 from service.api.runtime import Runtime
@@ -37,9 +40,21 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
         finally:
             rt.close()
 
-    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan)
+    # With a key and protected reads, the API document is a read like any other: served by routes that check it.
+    keyed_docs = settings.api_key is not None and settings.protect_reads
+    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan,
+                  **({"openapi_url": None, "docs_url": None, "redoc_url": None} if keyed_docs else {}))
     problems.install(app)
     app.include_router(router)
+    if keyed_docs:
+        @app.get("/openapi.json", include_in_schema=False, dependencies=[ReadAuth])
+        def openapi_json() -> JSONResponse:
+            return JSONResponse(app.openapi())
+
+        @app.get("/docs", include_in_schema=False, dependencies=[ReadAuth])
+        def docs() -> HTMLResponse:
+            return get_swagger_ui_html(openapi_url="/openapi.json", title="resched")
+
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
 
     def openapi():

@@ -51,7 +51,8 @@ def require_key(request: Request, settings: SettingsDep) -> None:
 
 
 def require_key_for_reads(request: Request, settings: SettingsDep) -> None:
-    """Reads: the API key only when ``protect_reads`` is set."""
+    """Reads: the API key when one is configured, unless ``protect_reads`` is turned off. Stored schedules are
+    operational data; /healthz, /readyz and /metrics do not use this (probes and scrapers carry no key)."""
     if settings.protect_reads:
         _check(request, settings)
 

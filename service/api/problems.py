@@ -9,6 +9,7 @@
     /problems/too-large              413     too_large     the body exceeds the size limit
     /problems/not-ready              503     error         models not loaded and warmed yet, or the database is down
     /problems/storage-unavailable    503     error         the decision could not be stored (it is not served)
+    /problems/http-400               400     bad_request   a body the framework cannot parse
     /problems/not-found              404     -             no such schedule or path
     /problems/method-not-allowed     405     -
     /problems/internal-error         500     error         a bug; the body carries no internals
@@ -101,6 +102,8 @@ async def _validation(request: Request, exc: RequestValidationError) -> JSONResp
 
 
 async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400:  # a body Starlette cannot parse (e.g. broken multipart or encoding)
+        _count(request, "bad_request")
     slug = {404: "not-found", 405: "method-not-allowed"}.get(exc.status_code, f"http-{exc.status_code}")
     return problem_response(exc.status_code, slug, str(exc.detail), str(exc.detail), request.url.path,
                             getattr(exc, "headers", None))

@@ -122,9 +122,9 @@ def get_network(rt: RuntimeDep) -> dict:
 def get_models(rt: RuntimeDep) -> dict:
     """The ensemble: lifecycle state, version, size and manifest. Size 0: every request uses the fallback ladder."""
     ens = rt.ensemble
-    return {"api_version": API_VERSION, "state": rt.state.value, "error": rt.error, "version": ens.version,
-            "size": len(ens), "empty": len(ens) == 0, "reason": getattr(ens, "reason", None),
-            "models_dir": str(rt.settings.models_dir), "manifest": ens.manifest}
+    return {"api_version": API_VERSION, "state": rt.state.value, "error": rt.public(rt.error), "version": ens.version,
+            "size": len(ens), "empty": len(ens) == 0, "reason": rt.public(getattr(ens, "reason", None)),
+            "models_dir": rt.settings.models_dir.name, "manifest": ens.manifest}
 
 
 @router.get("/healthz", tags=["operations"])
@@ -140,7 +140,7 @@ def readyz(rt: RuntimeDep) -> JSONResponse:
     ok = rt.state == ModelState.READY and db
     metrics.ready.set(1 if ok else 0)
     return JSONResponse({"api_version": API_VERSION, "ready": ok, "models": rt.state.value, "database": db,
-                         "error": rt.error}, status_code=200 if ok else 503)
+                         "error": rt.public(rt.error)}, status_code=200 if ok else 503)
 
 
 @router.get("/metrics", tags=["operations"], response_class=Response)

@@ -8,6 +8,7 @@ Warming solves one real state (the plant's, at a drawn episode start) so the fir
 from __future__ import annotations
 
 import logging
+import re
 import sys
 import threading
 import time
@@ -28,6 +29,7 @@ from service.storage.migrate import upgrade
 from service.storage.repository import Repository
 
 log = logging.getLogger("resched")
+ABSOLUTE = re.compile(r"(?<![\w.:/])/(?:[\w.\-]+/)+[\w.\-]*")  # a POSIX path from the root (not inside a URL)
 
 
 class ModelState(StrEnum):
@@ -110,6 +112,16 @@ class Runtime:
             return
         self.controller.restore(int(body["s0"]), integers, self.settings.horizon)
         log.info("previous plan restored from the decision for s0=%d", body["s0"])
+
+    def public(self, text: str | None) -> str | None:
+        """``text`` (an error or reason) without the server's absolute paths: the models directory is named by
+        its last component, anything else under the filesystem root by its file name."""
+        if text is None:
+            return None
+        models = str(self.settings.models_dir.resolve())
+        text = text.replace(models, self.settings.models_dir.name).replace(str(self.settings.models_dir),
+                                                                         self.settings.models_dir.name)
+        return ABSOLUTE.sub(lambda m: m.group(0).rsplit("/", 1)[-1], text)
 
     def db_ok(self) -> bool:
         return ping(self.engine)

@@ -7,11 +7,6 @@ import json
 import platform
 from pathlib import Path
 
-from service.evaluation.methods import default_methods
-from service.evaluation.report import write_report
-from service.evaluation.run import evaluate
-from service.evaluation.scaling import scaling
-from service.evaluation.scaling_report import write_scaling
 from service.learning.parallel import BACKENDS, make_executor
 from service.network.case import load_case
 
@@ -42,6 +37,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # The offline extra (matplotlib, tqdm) is imported here, not at registration, so `resched serve` runs without it.
+    from service.evaluation.methods import default_methods
+    from service.evaluation.report import write_report
+    from service.evaluation.run import evaluate
+    from service.evaluation.scaling import scaling
+    from service.evaluation.scaling_report import write_scaling
+
     args.out.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.machine()}, {__import__('os').cpu_count()} cores"
     if args.scaling:

@@ -6,9 +6,6 @@ import argparse
 import json
 from pathlib import Path
 
-from tqdm import tqdm
-
-from service.mpc.diagram import train_graph
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
 from service.network.case import load_case
 
@@ -30,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm  # offline extra: imported here so that `resched serve` does not need it
+
+    from service.mpc.diagram import train_graph
+
     net = load_case(args.case)
     spec = EpisodeSpec.draw(net, args.seed)
     controller = milp_controller(net, args.time_limit, args.mip_gap)

@@ -11,6 +11,7 @@ from service.mpc.plant import Plant
 from service.settings import load_settings
 
 HORIZON = 10
+KEY = "test-key-0123456789abcdef"  # long enough for the start-up check (16 characters)
 
 
 def settings(tmp_path, database_url, **over):

@@ -1,6 +1,6 @@
 import pytest
 
-from tests.api.api_support import make_client, wait_ready
+from tests.api.api_support import KEY, make_client, wait_ready
 
 
 @pytest.fixture
@@ -12,6 +12,6 @@ def client(tmp_path, database_url):
 
 @pytest.fixture
 def keyed_client(tmp_path, database_url):
-    with make_client(tmp_path, database_url, api_key="s3cret") as c:
+    with make_client(tmp_path, database_url, api_key=KEY) as c:
         wait_ready(c)
         yield c

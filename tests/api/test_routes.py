@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from tests.api.api_support import HORIZON, KEY, make_client, plant_body, wait_ready
 from tests.control.control_support import FixedPredictor
 from service.api.codec import decision_from_body, integers_from_body, state_to_body
 from service.api.version import API_VERSION
@@ -113,9 +113,28 @@ def test_api_key(keyed_client, tiny):
     assert post(keyed_client, body).status_code == 401
     r = post(keyed_client, body, **{"x-api-key": "wrong"})
     assert r.status_code == 401 and r.json()["type"] == "/problems/unauthorized"
-    assert post(keyed_client, body, **{"x-api-key": "s3cret"}).status_code == 200
-    assert post(keyed_client, body, authorization="Bearer s3cret").status_code == 200
-    assert keyed_client.get("/network").status_code == 200  # reads stay open by default
+    ok = post(keyed_client, body, **{"x-api-key": KEY})
+    assert ok.status_code == 200
+    assert post(keyed_client, body, authorization=f"Bearer {KEY}").status_code == 200
+    sid = ok.json()["schedule_id"]
+    for path in ("/network", "/models", f"/schedules/{sid}", f"/schedules/{sid}/diagram.svg", "/openapi.json", "/docs"):
+        assert keyed_client.get(path).status_code == 401, f"{path} open without the key"
+        assert keyed_client.get(path, headers={"x-api-key": KEY}).status_code == 200, path
+    for path in ("/healthz", "/readyz", "/metrics"):  # probes and scrapers carry no key
+        assert keyed_client.get(path).status_code == 200, path
+
+
+def test_reads_can_be_opened(tmp_path, database_url):
+    with make_client(tmp_path, database_url, api_key=KEY, protect_reads=False) as c:
+        wait_ready(c)
+        assert c.get("/network").status_code == 200 and c.get("/openapi.json").status_code == 200
+
+
+def test_models_shows_no_absolute_path(client):
+    text = client.get("/models").text
+    body = client.get("/models").json()
+    assert body["models_dir"] == "no-models" and "no-models" in body["reason"]
+    assert str(client.app.state.runtime.settings.models_dir) not in text and "/tmp" not in text
 
 
 def test_body_limit(tmp_path, database_url, tiny):

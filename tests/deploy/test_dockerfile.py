@@ -65,7 +65,17 @@ def test_torch_from_the_cpu_index_in_the_build_stage(stages):
     pyproject = (REPO / "pyproject.toml").read_text()
     arg = next(a for stage in stages for a in _args(stage, "ARG") if a.startswith("TORCH_VERSION="))
     assert f'"torch=={arg.split("=", 1)[1]}"' in pyproject, "TORCH_VERSION must equal the pin in pyproject.toml"
-    assert 'pip install ".[postgres]"' in build
+    assert 'pip install --no-deps ".[postgres]"' in build
+
+
+def test_dependencies_from_the_lock_before_the_code(stages):
+    """The lock is installed in a layer of its own before the code is copied, so a code edit reuses it."""
+    build = stages[0]
+    lock = next(i for i, (w, a) in enumerate(build) if w == "RUN" and "-r requirements/serve.txt" in a)
+    assert "--no-deps" in build[lock][1], "exactly the lock: no resolver pulling a CUDA torch"
+    copies = [(i, a) for i, (w, a) in enumerate(build) if w == "COPY"]
+    assert all(i > lock for i, a in copies if a.split()[0] in ("service", "service/", ".")), "code after the lock"
+    assert [a for i, a in copies if i < lock] == ["requirements/serve.txt ./requirements/serve.txt"]
 
 
 def test_final_stage_has_no_build_tools_or_caches(stages):
@@ -127,10 +137,10 @@ def test_dockerignore_is_an_allow_list():
     lines = [ln.strip() for ln in DOCKERIGNORE.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
     assert lines[0] == "*", "deny everything, then allow what the image needs"
     allowed = {ln[1:].rstrip("/") for ln in lines if ln.startswith("!")}
-    assert allowed == {"pyproject.toml", "README.md", "service", "models"}
+    assert allowed == {"pyproject.toml", "README.md", "requirements", "service", "models"}
     assert "**/.env" in lines and "**/__pycache__" in lines
     # What the Dockerfile copies from the context is allowed.
     for w, a in instructions(DOCKERFILE.read_text()):
         if w == "COPY" and not a.startswith("--from"):
             for src in a.split()[:-1]:
-                assert src.rstrip("/") in allowed, src
+                assert src.rstrip("/").split("/")[0] in allowed, src

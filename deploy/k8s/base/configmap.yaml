@@ -23,4 +23,5 @@ data:
   # Must stay below the preStop pause and terminationGracePeriodSeconds (deployment.yaml; a test checks).
   RESCHED_GRACEFUL_SHUTDOWN_S: "15"
   RESCHED_SHADOW_MILP: "false"
-  RESCHED_PROTECT_READS: "false"
+  # With the API key set, reads (schedules, network, models) need it too; probes and /metrics stay open.
+  RESCHED_PROTECT_READS: "true"
