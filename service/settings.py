@@ -12,6 +12,7 @@ import difflib
 import os
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Literal
 
 from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -63,10 +64,20 @@ class Settings(BaseSettings):
     protect_reads: bool = Field(True, description="with api_key: GET endpoints need the key too; false opens them "
                                 "(/healthz, /readyz, /metrics are always open)")
     max_body_bytes: int = Field(4_000_000, ge=1024, description="request bodies above this size are refused with 413")
-    max_concurrency: int = Field(2, ge=1, le=64, description="control calls at once; more get 429 at once")
+    max_concurrency: int = Field(2, ge=1, le=64, description="solver workers: control calls at once; more wait in "
+                                 "the admission queue")
+    queue_size: int = Field(64, ge=0, le=10_000, description="requests that may wait for a worker (FIFO); one more "
+                            "gets 429 at once")
+    queue_wait_s: float = Field(30.0, gt=0, le=3600, description="longest wait in the queue (s); then 429")
     migrate_on_startup: bool = Field(True, description="run Alembic migrations to head at start-up")
     warm_delay_s: float = Field(0.0, ge=0, le=600, description="wait before loading models (staged roll-outs, tests)")
     graceful_shutdown_s: float = Field(30.0, ge=0, description="time uvicorn gives in-flight requests on shutdown (s)")
+
+    # --- logs and build
+    log_format: Literal["text", "json"] = Field("text", description="log lines as text or one JSON object per line")
+    log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="level of the service's logs")
+    revision: str | None = Field(None, description="source revision in resched_build_info (the image sets it from "
+                                 "a build argument); default: git rev-parse HEAD of the checkout, else unknown")
 
     # --- drift monitor
     shadow_milp: bool = Field(False, description="solve the MILP in the background after each answer and export the gap")

@@ -169,3 +169,45 @@ tests:
               description: >-
                 Requests that ended in outcome "error" in the last 15 min: 1. The service logs carry the
                 traceback; the stored request (body hash) reproduces it.
+
+  # An exhausted budget and a 429 each fire their alert; a failed reload fires until a reload succeeds.
+  - interval: 1m
+    input_series:
+      - series: 'resched_requests_total{job="resched", instance="a:8000", outcome="budget_exhausted"}'
+        values: '0 0 0 1 1 1 1 1 1 1 1'
+      - series: 'resched_requests_total{job="resched", instance="a:8000", outcome="overloaded"}'
+        values: '0x4 3 3 3 3 3 3'
+      - series: 'resched_model_reload_failed{job="resched", instance="a:8000"}'
+        values: '0 0 1 1 1 0 0 0 0 0 0'
+    alert_rule_test:
+      - {eval_time: 2m, alertname: ReschedBudgetExhausted, exp_alerts: []}
+      - eval_time: 5m
+        alertname: ReschedBudgetExhausted
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "1 answers ran out of time budget in 30 min"
+              description: >-
+                POST /reschedule answered status budget_exhausted (no schedule) in the last 30 min. Check CPU
+                limits and thread settings, the "Latency by stage" panel, and RESCHED_BUDGET_S.
+      - {eval_time: 3m, alertname: ReschedOverloaded, exp_alerts: []}
+      - eval_time: 6m
+        alertname: ReschedOverloaded
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "3 requests refused with 429 in 15 min"
+              description: >-
+                The admission queue refused requests (full, or the wait passed its deadline). See the "Queue depth
+                and in flight" panel; add replicas or raise RESCHED_MAX_CONCURRENCY with the CPU limit.
+      - {eval_time: 1m, alertname: ReschedModelReloadFailed, exp_alerts: []}
+      - eval_time: 3m
+        alertname: ReschedModelReloadFailed
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched, instance: "a:8000"}
+            exp_annotations:
+              summary: "Model reload failed on a:8000"
+              description: >-
+                The new model set did not verify or warm; a:8000 keeps serving the previous set.
+                GET /models shows the error (reload.error).
+      - {eval_time: 6m, alertname: ReschedModelReloadFailed, exp_alerts: []}

@@ -91,3 +91,38 @@ groups:
           description: >-
             Requests that ended in outcome "error" in the last 15 min: {{ $value }}. The service logs carry the
             traceback; the stored request (body hash) reproduces it.
+
+      - alert: ReschedBudgetExhausted
+        # Answers without a schedule because the time budget ran out (not a proof of infeasibility): the
+        # solvers need more time than RESCHED_BUDGET_S allows, or the host is starved of CPU.
+        expr: sum by (job) (increase(resched_requests_total{job="resched", outcome="budget_exhausted"}[30m])) > 0
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $value }} answers ran out of time budget in 30 min"
+          description: >-
+            POST /reschedule answered status budget_exhausted (no schedule) in the last 30 min. Check CPU
+            limits and thread settings, the "Latency by stage" panel, and RESCHED_BUDGET_S.
+
+      - alert: ReschedOverloaded
+        # 429s: the admission queue was full or a request waited past RESCHED_QUEUE_WAIT_S. The defaults
+        # absorb bursts of 8 concurrent clients without one, so any 429 means capacity is short.
+        expr: sum by (job) (increase(resched_requests_total{job="resched", outcome="overloaded"}[15m])) > 0
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $value }} requests refused with 429 in 15 min"
+          description: >-
+            The admission queue refused requests (full, or the wait passed its deadline). See the "Queue depth
+            and in flight" panel; add replicas or raise RESCHED_MAX_CONCURRENCY with the CPU limit.
+
+      - alert: ReschedModelReloadFailed
+        # The last model reload (POST /models/reload or SIGHUP) failed; the previous set is still served.
+        expr: max by (job, instance) (resched_model_reload_failed{job="resched"}) == 1
+        labels:
+          severity: warning
+        annotations:
+          summary: "Model reload failed on {{ $labels.instance }}"
+          description: >-
+            The new model set did not verify or warm; {{ $labels.instance }} keeps serving the previous set.
+            GET /models shows the error (reload.error).

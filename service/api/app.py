@@ -13,6 +13,7 @@ from service.api import problems
 from service.api.codec import state_to_body
 from service.api.deps import ReadAuth
 from service.api.middleware import BodyLimit
+from service.api.request_log import RequestLog
 from service.api.routes import router
 from service.api.runtime import Runtime
 from service.api.version import API_VERSION
@@ -56,6 +57,7 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
             return get_swagger_ui_html(openapi_url="/openapi.json", title="resched")
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(RequestLog)  # added last: outermost, so its line also covers the 413s of BodyLimit
 
     def openapi():
         if app.openapi_schema is None:

@@ -16,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help="run the rescheduling service (uvicorn, one worker)")
     p.add_argument("--host", help="interface (default RESCHED_HOST or 127.0.0.1)")
     p.add_argument("--port", type=int, help="port (default RESCHED_PORT or 8000)")
-    p.add_argument("--log-level", default="info")
+    p.add_argument("--log-level", default=None, choices=("debug", "info", "warning", "error"),
+                   help="default RESCHED_LOG_LEVEL (info)")
     p.set_defaults(func=serve)
 
     d = sub.add_parser("dispatch", help="dispatch-system simulator: POST the plant state each step and apply answers")
@@ -53,14 +54,19 @@ def serve(args: argparse.Namespace) -> int:
 
     from service.api.app import create_app
 
+    from service.observability.logs import configure
+
     settings = _settings(host=args.host, port=args.port)
+    configure(settings.log_format, args.log_level or settings.log_level)
     # OpenMP reads its thread count per thread: torch.set_num_threads in the loader thread does not reach the
     # request threads, and two threads on a busy 2-core host made one inference take seconds. The environment,
     # read when torch loads, reaches every thread.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, str(settings.torch_threads))
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level, workers=1,
+    # log_config=None: uvicorn keeps the handler configured above instead of installing its own; its access log
+    # is off because the service writes one line per request itself (service/api/request_log.py).
+    uvicorn.run(app, host=settings.host, port=settings.port, workers=1, log_config=None, access_log=False,
                 timeout_graceful_shutdown=int(settings.graceful_shutdown_s))
     return 0
 

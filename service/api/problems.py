@@ -5,7 +5,7 @@
     /problems/invalid-state          422     invalid       the state does not fit the network (shape, sign, order)
     /problems/unauthorized           401     unauthorized  API key missing or wrong
     /problems/request-id-conflict    409     conflict      a request_id reused with a different body
-    /problems/overloaded             429     overloaded    more control calls in flight than the concurrency limit
+    /problems/overloaded             429     overloaded    the admission queue is full, or the wait passed its deadline
     /problems/too-large              413     too_large     the body exceeds the size limit
     /problems/not-ready              503     error         models not loaded and warmed yet, or the database is down
     /problems/storage-unavailable    503     error         the decision could not be stored (it is not served)
@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from typing import Any
 
 from fastapi import Request
@@ -27,9 +28,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from service.api.request_log import note
 from service.api.version import API_VERSION
 from service.observability import metrics
 
+log = logging.getLogger("resched.api")
 MEDIA_TYPE = "application/problem+json"
 RESCHEDULE_PATH = "/reschedule"
 
@@ -58,6 +61,8 @@ def problem_response(status: int, slug: str, title: str, detail: str, instance: 
 
 
 def _count(request: Request, outcome: str | None) -> None:
+    if outcome:
+        note(request, outcome=outcome)
     if outcome and request.method == "POST" and request.url.path == RESCHEDULE_PATH:
         metrics.requests_total.labels(outcome).inc()
 
@@ -110,6 +115,7 @@ async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
 
 
 async def _internal(request: Request, exc: Exception) -> JSONResponse:
+    log.error("internal error on %s %s", request.method, request.url.path, exc_info=exc)
     _count(request, "error")
     return problem_response(500, "internal-error", "Internal error",
                             "the server failed on this request; it has been logged", request.url.path)

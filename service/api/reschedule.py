@@ -34,8 +34,10 @@ def _replay(stored: dict) -> dict:
     return stored | {"replayed": True}
 
 
-def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[dict, ControlResult | None]:
-    """The response body of ``req`` (and the control result when computed here, for the shadow check)."""
+def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime,
+           queued: float = 0.0) -> tuple[dict, ControlResult | None]:
+    """The response body of ``req`` (and the control result when computed here, for the shadow check).
+    ``queued``: the seconds it waited for this worker (reported in ``timings.queue``)."""
     t0 = time.perf_counter()
     body = req.model_dump(mode="json")
     digest = body_hash(body)
@@ -47,7 +49,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
         if found is not None and found.conflict:
             raise _conflict(req.request_id)
         if found is not None and found.response is not None:
-            metrics.requests_total.labels("ok" if found.response.get("status") == "ok" else "infeasible").inc()
+            metrics.requests_total.labels(_outcome(found.response)).inc()
             return _replay(found.response), None
     state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
     t_state = time.perf_counter() - t0
@@ -56,7 +58,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     except StateError as exc:
         raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
                               "message": str(exc)}]) from exc
-    timings = dict(cr.timings)
+    timings = {"queue": queued} | dict(cr.timings)
     timings["reduce"] = timings.get("reduce", 0.0) + t_state
     schedule_id = uuid.uuid4().hex
     day = req.service_day or received_at.date()
@@ -70,11 +72,11 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     except Exception as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
-    timings["total"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t0 + queued
     if stored.conflict:
         raise _conflict(req.request_id)
     if stored.decision_id != schedule_id:  # a concurrent duplicate was stored first: answer with it
-        metrics.requests_total.labels("ok" if stored.response.get("status") == "ok" else "infeasible").inc()
+        metrics.requests_total.labels(_outcome(stored.response)).inc()
         return _replay(stored.response), None
     _observe(cr, timings)
     response["timings"] = {k: round(float(v), 6) for k, v in timings.items()}
@@ -88,9 +90,17 @@ def _storage(exc: Exception) -> ProblemError:
                         {"Retry-After": "1"})
 
 
+def _outcome(response: dict) -> str:
+    """The metrics outcome of a stored answer: its status (ok, infeasible, budget_exhausted)."""
+    status = response.get("status")
+    return status if status in metrics.OUTCOMES else "error"
+
+
 def _observe(cr: ControlResult, timings: dict) -> None:
     ok = cr.outcome == Outcome.OK
-    metrics.requests_total.labels("ok" if ok else "infeasible").inc()
+    metrics.requests_total.labels(cr.outcome.value).inc()
+    if not ok:
+        log.warning("no schedule: %s (%s)", cr.outcome.value, cr.reason)
     for stage, v in timings.items():
         metrics.stage_seconds.labels(stage).observe(v)
     metrics.ensemble_attempts.observe(cr.networks_tried)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 from datetime import datetime, timezone
 
 from fastapi import APIRouter, Depends, Request
@@ -12,7 +13,9 @@ from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
+from service.api.admission import Refused
 from service.api.problems import MEDIA_TYPE, ProblemError
+from service.api.request_log import note
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
 from service.api.schemas import RescheduleRequest, RescheduleResponse
@@ -33,29 +36,49 @@ def _not_ready(rt: Runtime) -> ProblemError:
                         {"Retry-After": "1"})
 
 
+def _overloaded(exc: Refused) -> ProblemError:
+    return ProblemError(429, "overloaded", "Too many requests waiting", exc.detail, "overloaded",
+                        {"Retry-After": str(exc.retry_after)}, reason=exc.reason)
+
+
 def admit(rt: RuntimeDep) -> None:
-    """Refuse at once (before the body is parsed) when every control worker is busy."""
-    if rt.inflight >= rt.settings.max_concurrency:
-        raise ProblemError(429, "overloaded", "Too many requests in flight",
-                           f"{rt.inflight} control calls are running (limit {rt.settings.max_concurrency}); retry",
-                           "overloaded", {"Retry-After": "1"})
+    """Refuse at once (before the body is parsed) when the admission queue is full."""
+    try:
+        rt.admission.check()
+    except Refused as exc:
+        raise _overloaded(exc) from None
+
+
+def stream_of(request: Request, req: RescheduleRequest) -> str | None:
+    """The dispatch stream a request names (a ``stream`` field, or the ``X-Stream`` header), if any."""
+    return getattr(req, "stream", None) or request.headers.get("x-stream")
 
 
 @router.post("/reschedule", dependencies=[WriteAuth, Depends(admit)], response_model=None, tags=["control"],
              responses={200: {"model": RescheduleResponse, "description": "a schedule (status ok), or none with the "
                               "reason (status infeasible or budget_exhausted)"},
                         401: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM, 429: PROBLEM, 503: PROBLEM})
-async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONResponse:
-    """Reschedule the network from this state: the decision to apply now and the whole window."""
+async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Request) -> FastJSONResponse:
+    """Reschedule the network from this state: the decision to apply now and the whole window.
+
+    Waits in the admission queue (FIFO) while every solver worker is busy; 429 only when the queue is full or
+    the wait passes ``RESCHED_QUEUE_WAIT_S``."""
+    note(request, request_id=req.request_id, stream=stream_of(request, req))
     if rt.state != ModelState.READY or rt.controller is None:
         raise _not_ready(rt)
-    admit(rt)
-    rt.inflight += 1
+    try:
+        waited = await rt.admission.acquire()
+    except Refused as exc:
+        raise _overloaded(exc) from None
+    t = time.perf_counter()
     try:
         loop = asyncio.get_running_loop()
-        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc))
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc),
+                                              waited)
     finally:
-        rt.inflight -= 1
+        rt.admission.release(time.perf_counter() - t)
+    note(request, schedule_id=body.get("schedule_id"), source=(body.get("provenance") or {}).get("source"),
+         outcome=body.get("status"), queue_ms=round(waited * 1000, 1), replayed=body.get("replayed", False))
     task = None
     if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
             and rt.shadow_slot.acquire(blocking=False)):

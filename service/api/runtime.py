@@ -7,14 +7,17 @@ Warming solves one real state (the plant's, at a drawn episode start) so the fir
 
 from __future__ import annotations
 
+import importlib.metadata
 import logging
 import re
+import subprocess
 import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from enum import StrEnum
 
+from service.api.admission import Admission
 from service.api.codec import integers_from_body
 from service.control.controller import ControlConfig, Controller
 from service.control.ensemble import EmptyEnsemble, Predictor, load_predictor
@@ -23,13 +26,29 @@ from service.mpc.plant import Plant
 from service.network.case import Network, load_case
 from service.network.demand import expected_rates
 from service.observability import metrics
-from service.settings import Settings
+from service.settings import REPO, Settings
 from service.storage.database import make_engine, ping, sessions
 from service.storage.migrate import upgrade
 from service.storage.repository import Repository
 
 log = logging.getLogger("resched")
 ABSOLUTE = re.compile(r"(?<![\w.:/])/(?:[\w.\-]+/)+[\w.\-]*")  # a POSIX path from the root (not inside a URL)
+
+
+def package_version() -> str:
+    try:
+        return importlib.metadata.version("resched")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def source_revision() -> str:
+    """The git commit of the checkout the code runs from, or ``unknown`` (an installed image has no .git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip()[:40] if out.returncode == 0 and out.stdout.strip() else "unknown"
 
 
 class ModelState(StrEnum):
@@ -56,7 +75,9 @@ class Runtime:
         self.executor = ThreadPoolExecutor(settings.max_concurrency, thread_name_prefix="control")
         self.shadow_executor = ThreadPoolExecutor(1, thread_name_prefix="shadow")
         self.shadow_slot = threading.BoundedSemaphore(1)  # at most one shadow MILP queued or running
-        self.inflight = 0
+        self.admission = Admission(settings.max_concurrency, settings.queue_size, settings.queue_wait_s)
+        self.version = package_version()
+        self.revision = settings.revision or source_revision()
         self._loader: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -65,6 +86,7 @@ class Runtime:
     def migrate(self) -> None:
         if self.settings.migrate_on_startup:
             upgrade(self.engine)
+            log.info("database %s migrated to head", self.engine.url.render_as_string(hide_password=True))
 
     def start(self) -> None:
         """Load and warm the models in the background."""
@@ -80,7 +102,10 @@ class Runtime:
             if len(predictor) and "torch" in sys.modules:
                 sys.modules["torch"].set_num_threads(s.torch_threads)
             self.ensemble = predictor
-            metrics.model_loaded.labels(predictor.version).set(1)
+            metrics.set_model_loaded(predictor.version)
+            metrics.set_build_info(self.version, self.revision, predictor.version)
+            log.info("models %s loaded: %d networks from %s", predictor.version, len(predictor),
+                     self.settings.models_dir.name)
             self.controller = Controller(self.network, predictor, ControlConfig(
                 budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
                 warm_across_requests=s.warm_across_requests))

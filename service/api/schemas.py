@@ -97,6 +97,7 @@ class Provenance(BaseModel):
 
 
 class Timings(BaseModel):
+    queue: float | None = Field(None, description="wait in the admission queue for a solver worker (s)")
     reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
     infer: float = Field(description="ensemble inference (s)")
     solve: float = Field(description="every LP/MILP attempt (s)")

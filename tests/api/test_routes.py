@@ -26,7 +26,7 @@ def test_reschedule_answers_a_plant_state(client, tiny):
     b = r.json()
     assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
     assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
-    assert set(b["timings"]) == {"reduce", "infer", "solve", "persist", "total"}
+    assert set(b["timings"]) == {"queue", "reduce", "infer", "solve", "persist", "total"}
     P = tiny.lines[0].platforms
     line = b["schedule"]["lines"][0]
     assert np.shape(line["departure"]) == (P, HORIZON) and np.shape(line["departure_iso"]) == (P, HORIZON)
@@ -147,12 +147,14 @@ def test_body_limit(tmp_path, database_url, tiny):
 
 def test_overload_is_429(client, tiny):
     rt = client.app.state.runtime
-    rt.inflight = rt.settings.max_concurrency
+    adm = rt.admission
+    adm.running, adm.queue_size = adm.workers, 0  # every worker busy and no room to wait
     try:
         r = post(client, plant_body(tiny))
     finally:
-        rt.inflight = 0
+        adm.running, adm.queue_size = 0, rt.settings.queue_size
     assert r.status_code == 429 and r.json()["type"] == "/problems/overloaded" and "retry-after" in r.headers
+    assert r.json()["reason"] == "queue_full"
 
 
 def test_reference_endpoints(client, tiny):

@@ -23,17 +23,24 @@ SERVE_COMMAND = (DEPLOY / "serve_command.txt").read_text().strip()
 SERVE_ARGV = shlex.split(SERVE_COMMAND)
 MIGRATE_ARGV = ["resched", "db", "upgrade"]
 
-COUNTERS = {"resched_requests_total", "resched_decisions_total"}
+COUNTERS = {"resched_requests_total", "resched_decisions_total", "resched_model_reloads_total",
+            "resched_retention_deleted_total"}
 GAUGES = {"resched_model_loaded", "resched_last_decision_timestamp_seconds", "resched_ready",
-          "resched_shadow_gap_last"}
-HISTOGRAMS = {"resched_stage_seconds", "resched_ensemble_attempts", "resched_lp_iterations", "resched_shadow_gap"}
+          "resched_shadow_gap_last_ratio", "resched_in_flight", "resched_queue_depth", "resched_build_info",
+          "resched_model_reload_failed"}
+HISTOGRAMS = {"resched_stage_seconds", "resched_ensemble_attempts", "resched_lp_iterations",
+              "resched_shadow_gap_ratio"}
 HISTOGRAM_SUFFIXES = ("_bucket", "_sum", "_count")
+#: prometheus_client's process and platform collectors (on Linux).
+PROCESS = {"process_cpu_seconds_total", "process_resident_memory_bytes", "process_virtual_memory_bytes",
+           "process_open_fds", "process_max_fds", "process_start_time_seconds", "python_info"}
 
 #: Every series name a query may use: counters and gauges as named, histograms with their suffixes.
-EXPOSED = COUNTERS | GAUGES | {h + s for h in HISTOGRAMS for s in HISTOGRAM_SUFFIXES}
+EXPOSED = COUNTERS | GAUGES | PROCESS | {h + s for h in HISTOGRAMS for s in HISTOGRAM_SUFFIXES}
 
-OUTCOMES = {"ok", "infeasible", "invalid", "unauthorized", "conflict", "overloaded", "too_large", "error"}
-STAGES = {"reduce", "infer", "solve", "persist", "total"}
+OUTCOMES = {"ok", "infeasible", "budget_exhausted", "invalid", "bad_request", "unauthorized", "conflict",
+            "overloaded", "too_large", "error"}
+STAGES = {"queue", "reduce", "infer", "solve", "persist", "total"}
 SOURCE = re.compile(r"^(network:\d+|fallback:(shift|min_units|milp))$")
 CONTROL_STEP_S = 240
 

@@ -174,3 +174,14 @@ def test_every_queried_metric_is_in_a_real_scrape(scrape):
 def test_the_service_exports_the_whole_contract(scrape):
     missing = EXPOSED - scrape
     assert not missing, f"agreed but not in GET /metrics: {sorted(missing)}"
+
+
+def test_no_created_series(scrape):
+    assert not [n for n in scrape if n.endswith("_created")], "disable_created_metrics() is not in effect"
+
+
+def test_ratio_metrics_say_so():
+    """A unitless fraction ends in _ratio (the shadow gaps): a query shows what it divides."""
+    for name in EXPOSED:
+        if "gap" in name:
+            assert name.removesuffix("_bucket").removesuffix("_sum").removesuffix("_count").endswith("_ratio"), name

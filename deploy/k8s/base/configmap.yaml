@@ -12,6 +12,10 @@ data:
   RESCHED_BUDGET_S: "10"
   RESCHED_MILP_FALLBACK_S: "5"
   RESCHED_MAX_CONCURRENCY: "2"
+  # Requests beyond the workers wait in a FIFO queue (429 only when it is full or a wait passes the deadline).
+  RESCHED_QUEUE_SIZE: "64"
+  RESCHED_QUEUE_WAIT_S: "30"
+  RESCHED_LOG_FORMAT: json
   RESCHED_TOP_K: "1"
   # One thread per native library and per control call: with RESCHED_MAX_CONCURRENCY = 2 the pod needs
   # two cores at most (the CPU limit). Raise these with the limit, not alone.
