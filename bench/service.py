@@ -6,6 +6,11 @@ ensemble). The dispatch loop runs the plant and applies each answer. For the sam
 bare cold LP of the same state and integers (problem assembly + a fresh ``Highs``), and the MILP at
 mip_rel_gap 1e-3 and 1e-4. Reports p50/p95/max, the split by stage, the ratios against the targets of issue 4,
 and writes bench/results/service.json.
+
+``--clients K`` instead runs K dispatch clients at once (each its own closed loop from its own seed) for
+``--requests`` requests in all, against the server's admission queue: it counts 429s and reports p50/p95/max of
+the queue wait (``timings.queue``) and of the latency, and the LP iterations per request; it writes
+bench/results/service-clients.json.
 """
 
 from __future__ import annotations
@@ -35,6 +40,63 @@ def stats(xs) -> dict:
             "p95": float(np.percentile(a, 95)), "max": float(a.max())}
 
 
+def lp_iterations(ans: dict) -> int:
+    """Simplex iterations of the LP attempts of one answer (the MILP rung and inference excluded)."""
+    return int(sum(a.get("iterations") or 0 for a in ans["provenance"]["attempts"]
+                   if a["source"] not in ("infer", "fallback:milp")))
+
+
+def concurrent_clients(url: str, net, horizon: int, clients: int, requests: int, seed: int) -> dict:
+    """``clients`` closed loops at once, ``requests`` POSTs in all; every answer is applied to its own plant."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    lock = threading.Lock()
+    left = [requests]
+    rows: list[dict] = []
+
+    def client(k: int) -> None:
+        http = httpx.Client(base_url=url, timeout=600)
+        episode = 0
+        while True:
+            spec = EpisodeSpec.draw(net, seed + 1000 * k + episode)
+            realised, _ = scenario(net, spec)
+            plant = Plant(net, realised, spec.s0, spec.depot)
+            for _ in range(max_steps(net, spec.s0, horizon, 10_000)):
+                with lock:
+                    if left[0] == 0:
+                        return
+                    left[0] -= 1
+                state = plant.state(horizon)
+                t = time.perf_counter()
+                r = http.post("/reschedule", json=state_to_body(net, state))
+                latency = time.perf_counter() - t
+                row = {"client": k, "status_code": r.status_code, "latency": latency}
+                if r.status_code == 200:
+                    ans = r.json()
+                    row |= {"status": ans["status"], "queue": ans["timings"].get("queue") or 0.0,
+                            "lp_iterations": lp_iterations(ans), "source": (ans["provenance"] or {}).get("source")}
+                    if ans["status"] == "ok":
+                        plant.apply(decision_from_body(net, ans))
+                with lock:
+                    rows.append(row)
+                if r.status_code != 200 or row.get("status") != "ok":
+                    break  # a refused or unanswered step: start a new episode
+            episode += 1
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(clients) as pool:
+        list(pool.map(client, range(clients)))
+    wall = time.perf_counter() - t0
+    ok = [r for r in rows if r["status_code"] == 200]
+    return {"clients": clients, "requests": len(rows), "wall_s": wall,
+            "http_status": {str(c): sum(r["status_code"] == c for r in rows) for c in sorted({r["status_code"] for r in rows})},
+            "too_many_requests": sum(r["status_code"] == 429 for r in rows),
+            "answer_status": {s: sum(r.get("status") == s for r in ok) for s in sorted({r.get("status") for r in ok})},
+            "queue_wait_s": stats([r["queue"] for r in ok]), "latency_s": stats([r["latency"] for r in rows]),
+            "lp_iterations": stats([r["lp_iterations"] for r in ok])}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--case", default="beijing")
@@ -46,8 +108,13 @@ def main() -> int:
     ap.add_argument("--no-milp", action="store_true", help="skip the MILP references")
     ap.add_argument("--milp-states", type=int, default=None,
                     help="solve the MILP references on the first N states only (default: all)")
-    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "service.json")
+    ap.add_argument("--clients", type=int, default=None, help="K concurrent dispatch clients (admission queue)")
+    ap.add_argument("--requests", type=int, default=1000, help="requests in all with --clients")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="default bench/results/service.json (service-clients.json with --clients)")
     args = ap.parse_args()
+    if args.out is None:
+        args.out = Path(__file__).parent / "results" / ("service.json" if args.clients is None else "service-clients.json")
 
     net = load_case(args.case)
     server = None
@@ -62,6 +129,20 @@ def main() -> int:
         server = Server(env, tmp / "server.log").start()
         server.wait_ready(300)
         url = server.url
+    if args.clients is not None:
+        try:
+            models = httpx.get(url + "/models", timeout=60).json()
+            summary = {"case": args.case, "horizon": args.horizon, "models": models.get("version"),
+                       "machine": platform.platform(), "shared_machine": True,
+                       **concurrent_clients(url, net, args.horizon, args.clients, args.requests, args.seed)}
+        finally:
+            if server is not None:
+                server.stop()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(summary, indent=1) + "\n")
+        print(json.dumps(summary, indent=1))
+        print(f"wrote {args.out}")
+        return 0
     try:
         client = httpx.Client(base_url=url, timeout=600)
         models = client.get("/models").json()

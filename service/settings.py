@@ -46,6 +46,11 @@ class Settings(BaseSettings):
     database_url: str | None = Field(
         None, validation_alias=AliasChoices("RESCHED_DATABASE_URL", "DATABASE_URL"),
         description="SQLAlchemy URL; default sqlite:///<data_dir>/resched.sqlite (WAL); postgresql+psycopg://... for PostgreSQL")
+    sqlite_synchronous: Literal["full", "normal"] = Field(
+        "full", description="SQLite PRAGMA synchronous (WAL): full survives power loss, normal only a process crash")
+    retention_days: float | None = Field(None, gt=0, description="delete requests and decisions older than this "
+                                         "many days, checked every retention_interval_s; unset keeps everything")
+    retention_interval_s: float = Field(3600.0, ge=1, description="period of the automatic retention run (s)")
     models_dir: Path = Field(REPO / "models", description="directory of the bundled ensemble (manifest + weights)")
     case: str = Field("beijing", description="bundled case name or path of a case file")
     horizon: int = Field(40, ge=4, le=200, description="N_p, services per platform in the MPC window")

@@ -39,6 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     up = dbs.add_parser("upgrade", help="migrate the database (RESCHED_DATABASE_URL or the SQLite default) to head")
     up.add_argument("--revision", default="head")
     up.set_defaults(func=db_upgrade)
+    pr = dbs.add_parser("prune", help="delete requests and their decisions older than an age (retention)")
+    pr.add_argument("--older-than", required=True, help="age such as 30d, 12h, 2w")
+    pr.set_defaults(func=db_prune)
 
 
 def _settings(**overrides):
@@ -82,6 +85,31 @@ def db_upgrade(args: argparse.Namespace) -> int:
         print(f"resched: {exc}", file=sys.stderr)
         return 1
     print(f"database {make_engine(settings.url).url.render_as_string(hide_password=True)} at {args.revision}")
+    return 0
+
+
+def db_prune(args: argparse.Namespace) -> int:
+    from service.storage.database import StorageError, make_engine, sessions
+    from service.storage.migrate import upgrade
+    from service.storage.repository import Repository
+    from service.storage.retention import parse_age
+
+    try:
+        age = parse_age(args.older_than)
+    except ValueError as exc:
+        print(f"resched db prune: {exc}", file=sys.stderr)
+        return 2
+    settings = _settings()
+    engine = make_engine(settings.url, settings.sqlite_synchronous)
+    try:
+        upgrade(engine)
+        n = Repository(sessions(engine)).prune(age)
+    except StorageError as exc:
+        print(f"resched: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        engine.dispose()
+    print(f"deleted {n} requests (and their decisions) older than {args.older_than}")
     return 0
 
 

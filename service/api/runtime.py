@@ -15,6 +15,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from datetime import timedelta
 from enum import StrEnum
 
 from service.api.admission import Admission
@@ -65,7 +66,7 @@ class Runtime:
         self.settings = settings
         self.network = network or load_case(settings.case)
         self.expected = expected_rates(self.network)
-        self.engine = make_engine(settings.url)
+        self.engine = make_engine(settings.url, settings.sqlite_synchronous)
         self.repo = Repository(sessions(self.engine))
         self.state = ModelState.LOADING
         self.error: str | None = None
@@ -89,9 +90,21 @@ class Runtime:
             log.info("database %s migrated to head", self.engine.url.render_as_string(hide_password=True))
 
     def start(self) -> None:
-        """Load and warm the models in the background."""
+        """Load and warm the models in the background; start the retention thread when retention is set."""
         self._loader = threading.Thread(target=self._load, name="model-loader", daemon=True)
         self._loader.start()
+        if self.settings.retention_days is not None:
+            threading.Thread(target=self._retain, name="retention", daemon=True).start()
+
+    def _retain(self) -> None:
+        """Every ``retention_interval_s`` (first at start-up), delete what is older than ``retention_days``."""
+        age = timedelta(days=self.settings.retention_days)
+        while not self._stop.is_set():
+            try:
+                metrics.retention_deleted_total.inc(self.repo.prune(age))
+            except Exception as exc:  # noqa: BLE001 - retention must never stop serving; it retries next period
+                log.warning("retention run failed: %s: %s", type(exc).__name__, exc)
+            self._stop.wait(self.settings.retention_interval_s)
 
     def _load(self) -> None:
         s = self.settings

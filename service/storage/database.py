@@ -21,8 +21,13 @@ def _json_text(value) -> str:
     return orjson.dumps(value).decode()
 
 
-def make_engine(url: str) -> Engine:
-    """An engine for ``url``; SQLite files get WAL, foreign keys and a busy timeout, and their directory."""
+def make_engine(url: str, synchronous: str = "full") -> Engine:
+    """An engine for ``url``; SQLite files get WAL, ``synchronous`` (FULL by default), foreign keys, a busy
+    timeout, and their directory.
+
+    WAL with ``synchronous=FULL`` syncs the log on every commit, so an acknowledged decision survives a power
+    loss; NORMAL syncs only at checkpoints and may lose the last commits (it survives a process crash either
+    way). The cost per commit is measured in bench/storage.py."""
     u = make_url(url)
     if u.get_backend_name() == "sqlite":
         if u.database and u.database != ":memory:":
@@ -34,7 +39,7 @@ def make_engine(url: str) -> Engine:
         def _pragmas(dbapi_conn, _record):  # noqa: ANN001
             cur = dbapi_conn.cursor()
             cur.execute("PRAGMA journal_mode=WAL")
-            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.execute(f"PRAGMA synchronous={synchronous.upper()}")
             cur.execute("PRAGMA foreign_keys=ON")
             cur.close()
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, String
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
@@ -24,12 +24,16 @@ class RequestRecord(Base):
     request_id: Mapped[str | None] = mapped_column(String(128), unique=True, nullable=True)
     received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     body_sha256: Mapped[str] = mapped_column(String(64), index=True)
-    body: Mapped[dict] = mapped_column(JSON)
+    # The body as compressed JSON (service/storage/packing.py); ``body`` holds it only in rows of revision 0001
+    # that were never converted (none after the 0002 upgrade) and stays NULL otherwise.
+    body: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
+    body_z: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     decision: Mapped["DecisionRecord | None"] = relationship(back_populates="request", uselist=False)
 
 
 class DecisionRecord(Base):
-    """The answer to one request. ``response`` is the full response body as served (without timings of persist)."""
+    """The answer to one request. ``response_z`` is the full response body as served (without timings of
+    persist), compressed."""
 
     __tablename__ = "decisions"
 
@@ -43,7 +47,8 @@ class DecisionRecord(Base):
     model_version: Mapped[str] = mapped_column(String(128))
     provenance: Mapped[dict] = mapped_column(JSON)
     timings: Mapped[dict] = mapped_column(JSON)
-    response: Mapped[dict] = mapped_column(JSON)
+    response: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)  # see body
+    response_z: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     shadow_objective: Mapped[float | None] = mapped_column(Float, nullable=True)
     shadow_gap: Mapped[float | None] = mapped_column(Float, nullable=True)
     request: Mapped[RequestRecord] = relationship(back_populates="decision")

@@ -8,14 +8,24 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime, timedelta, timezone
 
-from sqlalchemy import select
+from sqlalchemy import delete, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import sessionmaker
 
 from service.storage.models import DecisionRecord, RequestRecord
+from service.storage.packing import pack, unpack
+
+log = logging.getLogger("resched.storage")
+PRUNE_BATCH = 500
+
+
+def response_of(row: DecisionRecord) -> dict | None:
+    """The stored answer of a decision row (compressed, or plain JSON in an unconverted old row)."""
+    return unpack(row.response_z) if row.response_z is not None else row.response
 
 
 def body_hash(body: dict) -> str:
@@ -59,7 +69,7 @@ class Repository:
             if row.body_sha256 != digest:
                 return Stored(None, None, conflict=True)
             d = row.decision
-            return Stored(d.id if d else None, d.response if d else None)
+            return Stored(d.id if d else None, response_of(d) if d else None)
 
     def save(self, request_id: str | None, received_at: datetime, digest: str, body: dict,
              decision: NewDecision) -> Stored:
@@ -69,11 +79,11 @@ class Repository:
         is returned instead, so concurrent duplicates all answer with the first one stored.
         """
         with self.sessions() as s:
-            req = RequestRecord(request_id=request_id, received_at=received_at, body_sha256=digest, body=body)
+            req = RequestRecord(request_id=request_id, received_at=received_at, body_sha256=digest, body_z=pack(body))
             req.decision = DecisionRecord(
                 id=decision.id, created_at=datetime.now(timezone.utc), s0=decision.s0, status=decision.status,
                 source=decision.source, objective=decision.objective, model_version=decision.model_version,
-                provenance=decision.provenance, timings=decision.timings, response=decision.response)
+                provenance=decision.provenance, timings=decision.timings, response_z=pack(decision.response))
             s.add(req)
             try:
                 s.commit()
@@ -81,6 +91,7 @@ class Repository:
                 s.rollback()
                 if request_id is None:
                     raise
+                log.info("request_id %r was stored concurrently: answering with the stored decision", request_id)
                 found = self.find_request(request_id, digest)
                 if found is None:  # the other writer rolled back in between: not expected, report as conflict
                     return Stored(None, None, conflict=True)
@@ -92,12 +103,41 @@ class Repository:
         with self.sessions() as s:
             row = s.scalars(select(DecisionRecord).where(DecisionRecord.status == "ok")
                             .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
-            return None if row is None else row.response
+            return None if row is None else response_of(row)
 
     def get_decision(self, decision_id: str) -> dict | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)
-            return None if row is None else row.response
+            return None if row is None else response_of(row)
+
+    def request_body(self, decision_id: str) -> dict | None:
+        """The request body a decision answered."""
+        with self.sessions() as s:
+            row = s.get(DecisionRecord, decision_id)
+            if row is None:
+                return None
+            req = row.request
+            return unpack(req.body_z) if req.body_z is not None else req.body
+
+    def prune(self, older_than: timedelta, now: datetime | None = None) -> int:
+        """Delete requests received before ``now - older_than`` with their decisions, in batches (short
+        transactions: the service keeps writing meanwhile). Returns the number of requests deleted."""
+        cutoff = (now or datetime.now(timezone.utc)) - older_than
+        deleted = 0
+        while True:
+            with self.sessions() as s:
+                ids = s.scalars(select(RequestRecord.id).where(RequestRecord.received_at < cutoff)
+                                .order_by(RequestRecord.id).limit(PRUNE_BATCH)).all()
+                if not ids:
+                    break
+                s.execute(delete(DecisionRecord).where(DecisionRecord.request_pk.in_(ids)))
+                s.execute(delete(RequestRecord).where(RequestRecord.id.in_(ids)))
+                s.commit()
+            deleted += len(ids)
+        if deleted:
+            log.info("retention: deleted %d requests and their decisions received before %s", deleted,
+                     cutoff.isoformat(timespec="seconds"))
+        return deleted
 
     def set_shadow(self, decision_id: str, objective: float | None, gap: float | None) -> None:
         with self.sessions() as s:

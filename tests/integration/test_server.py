@@ -18,7 +18,7 @@ from service.mpc.plant import Plant
 from service.network.case import load_case
 
 HORIZON = 10
-KEY = "integration-key"
+KEY = "integration-key-0123456789"
 GRACEFUL = (0, -15)  # uvicorn shuts down gracefully, then re-raises SIGTERM
 
 
@@ -78,8 +78,8 @@ def test_closed_loop_through_the_api(api):
     assert after[("resched_ready", ())] == 1
     assert after[("resched_model_loaded", (("version", "none"),))] == 1
     assert after[("resched_last_decision_timestamp_seconds", ())] > 0
-    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_count",
-                 "resched_shadow_gap_last"):
+    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_ratio_count",
+                 "resched_shadow_gap_last_ratio", "resched_in_flight", "resched_queue_depth"):
         assert (name, ()) in after
 
 

@@ -91,3 +91,50 @@ def test_json_columns_keep_full_float_precision(repo):
     x = [0.1 + 0.2, 1 / 3, 8640.000000001, 1e16]
     repo.save(None, now(), body_hash({"x": x}), {"x": x}, dataclasses.replace(decision("d" * 32), response={"x": x}))
     assert repo.get_decision("d" * 32) == {"x": x}
+
+
+def test_sqlite_is_wal_with_synchronous_full(tmp_path):
+    engine = make_engine(f"sqlite:///{tmp_path / 'db.sqlite'}")
+    with engine.connect() as conn:
+        assert conn.execute(text("PRAGMA journal_mode")).scalar().lower() == "wal"
+        assert conn.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
+    engine.dispose()
+    engine = make_engine(f"sqlite:///{tmp_path / 'db.sqlite'}", synchronous="normal")
+    with engine.connect() as conn:
+        assert conn.execute(text("PRAGMA synchronous")).scalar() == 1
+    engine.dispose()
+
+
+def test_documents_are_stored_compressed(repo):
+    body = {"lines": [{"waiting": [1.5] * 500}]}
+    repo.save(None, now(), body_hash(body), body, dataclasses.replace(decision("c" * 32), response={"big": [2.5] * 2000}))
+    with repo.sessions() as s:
+        row = s.execute(text("SELECT response, response_z FROM decisions")).one()
+        req = s.execute(text("SELECT body, body_z FROM requests")).one()
+    assert row[0] is None and req[0] is None, "the JSON columns stay empty"
+    assert 0 < len(row[1]) < 1000 and 0 < len(req[1]) < 1000
+    assert repo.get_decision("c" * 32) == {"big": [2.5] * 2000}
+    assert repo.request_body("c" * 32) == body
+
+
+def test_prune_deletes_only_what_is_older(repo):
+    from datetime import timedelta
+
+    old = now() - timedelta(days=40)
+    repo.save("old", old, body_hash({"o": 1}), {"o": 1}, decision("d" * 32))
+    repo.save("new", now(), body_hash({"n": 1}), {"n": 1}, decision("e" * 32))
+    assert repo.prune(timedelta(days=30)) == 1
+    assert repo.get_decision("d" * 32) is None and repo.find_request("old", body_hash({"o": 1})) is None
+    assert repo.get_decision("e" * 32) == {"schedule_id": "e" * 32}
+    assert repo.prune(timedelta(days=30)) == 0
+
+
+def test_parse_age():
+    from datetime import timedelta
+
+    from service.storage.retention import parse_age
+
+    assert parse_age("30d") == timedelta(days=30) and parse_age("12h") == timedelta(hours=12)
+    assert parse_age("2w") == timedelta(weeks=2)
+    with pytest.raises(ValueError, match="bad age"):
+        parse_age("30 days")

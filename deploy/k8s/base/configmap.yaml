@@ -27,5 +27,7 @@ data:
   # Must stay below the preStop pause and terminationGracePeriodSeconds (deployment.yaml; a test checks).
   RESCHED_GRACEFUL_SHUTDOWN_S: "15"
   RESCHED_SHADOW_MILP: "false"
+  # Requests and decisions older than this many days are deleted hourly (RESCHED_RETENTION_INTERVAL_S).
+  RESCHED_RETENTION_DAYS: "30"
   # With the API key set, reads (schedules, network, models) need it too; probes and /metrics stay open.
   RESCHED_PROTECT_READS: "true"
