@@ -17,7 +17,7 @@ from typing import Literal
 from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from service.errors import ReschedError
+from service.errors import SettingsError
 
 REPO = Path(__file__).resolve().parents[1]
 ENV_PREFIX = "RESCHED_"
@@ -28,10 +28,6 @@ NOT_SETTINGS_PREFIX = "RESCHED_TEST_"
 #: The API key of .env.example: a deployment that copied the example without replacing it must not start.
 API_KEY_PLACEHOLDER = "change-me"
 API_KEY_MIN_LENGTH = 16
-
-
-class SettingsError(ReschedError, ValueError):
-    """A setting (environment variable) holds a bad value."""
 
 
 class Settings(BaseSettings):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
+import logging
+import signal
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -16,14 +19,36 @@ from service.api.middleware import BodyLimit
 from service.api.request_log import RequestLog
 from service.api.routes import router
 from service.api.runtime import Runtime
+from service.control.registry import ReloadBusy
 from service.api.version import API_VERSION
-from service.control.ensemble import Predictor
+from service.control.predictor import Predictor
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.settings import Settings, load_settings
 
+log = logging.getLogger("resched")
 DESCRIPTION = """Real-time train rescheduling (learning-based MPC). POST the network state every control step;
 the answer is the rescheduled window and the decision to apply now. See docs/service.md."""
+
+
+def _on_sighup(rt: Runtime) -> bool:
+    """SIGHUP reloads the models (in a thread: loading and warming take seconds). Only where the loop runs in
+    the main thread (``resched serve``); elsewhere (an in-process test client) there is no handler."""
+    loop = asyncio.get_running_loop()
+
+    def reload() -> None:
+        def run() -> None:
+            try:
+                rt.reload()
+            except ReloadBusy:
+                log.warning("SIGHUP ignored: a model reload is already running")
+        loop.run_in_executor(None, run)
+
+    try:
+        loop.add_signal_handler(signal.SIGHUP, reload)
+    except (NotImplementedError, RuntimeError, ValueError):
+        return False
+    return True
 
 
 def create_app(settings: Settings | None = None, predictor: Predictor | None = None) -> FastAPI:
@@ -36,9 +61,12 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
         rt.migrate()
         app.state.runtime = rt
         rt.start()
+        hup = _on_sighup(rt)
         try:
             yield
         finally:
+            if hup:
+                asyncio.get_running_loop().remove_signal_handler(signal.SIGHUP)
             rt.close()
 
     # With a key and protected reads, the API document is a read like any other: served by routes that check it.

@@ -14,15 +14,16 @@ from starlette.background import BackgroundTask
 from service.api import reschedule as usecase
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.admission import Refused
+from service.api.codec import network_body
 from service.api.problems import MEDIA_TYPE, ProblemError
 from service.api.request_log import note
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
+from service.control.registry import ReloadBusy
 from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
-from service.control.controller import Outcome
-from service.mpc.state import HISTORY
+from service.control.controller import ControlStatus
 from service.observability import metrics
 
 router = APIRouter()
@@ -73,18 +74,24 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Reque
     t = time.perf_counter()
     try:
         loop = asyncio.get_running_loop()
-        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, rt, req, datetime.now(timezone.utc),
+        served = rt.registry.current  # read once: a reload swaps it, this request keeps the set it started with
+        sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, served.controller,
+                             len(served.predictor))
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc),
                                               waited)
     finally:
         rt.admission.release(time.perf_counter() - t)
     note(request, schedule_id=body.get("schedule_id"), source=(body.get("provenance") or {}).get("source"),
          outcome=body.get("status"), queue_ms=round(waited * 1000, 1), replayed=body.get("replayed", False))
     task = None
-    if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
+    if (rt.settings.shadow_milp and cr is not None and cr.status == ControlStatus.OK
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:
-                rt.shadow_executor.submit(usecase.shadow_check, rt, body["schedule_id"], req, cr.objective)
+                limits = usecase.ShadowLimits(rt.settings.shadow_time_limit_s, rt.settings.shadow_mip_gap,
+                                              rt.settings.highs_threads)
+                rt.shadow_executor.submit(usecase.shadow_check, sv, limits, body["schedule_id"], req, cr.objective,
+                                          rt.shadow_slot.release)
             except RuntimeError:  # shutting down
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
@@ -116,29 +123,7 @@ def get_diagram(schedule_id: str, rt: RuntimeDep) -> Response:
 @router.get("/network", dependencies=[ReadAuth], tags=["reference"])
 def get_network(rt: RuntimeDep) -> dict:
     """The case: lines, stations, platforms, N_p and the array shapes a client must send."""
-    net, N = rt.network, rt.settings.horizon
-    ops, tt = net.operations, net.timetable
-    lines = []
-    for ln in net.lines:
-        P = ln.platforms
-        lines.append({
-            "code": ln.code, "name": ln.name, "stations": [{"code": c, "name": n} for c, n in
-                                                           zip(ln.station_codes, ln.station_names)],
-            "platforms": P, "platform_labels": [ln.platform_label(p) for p in range(P)],
-            "has_demand": ln.has_demand.tolist(), "depot_station": ln.depot_station,
-            "return_lag": list(ln.return_lag),
-            "shapes": {f: [P, HISTORY] for f in ("departure", "arrival", "running", "units", "boarded", "arrived",
-                                                  "transferred", "planned_arrival")}
-                      | {"waiting": [P], "rates": [P, N + 1], "depot": []},
-        })
-    return {"api_version": API_VERSION, "name": net.name, "digest": net.digest, "horizon": N, "history": HISTORY,
-            "lines": lines,
-            "timetable": {"interval_s": tt.interval, "first_departure_s": tt.first_departure,
-                          "planned_dwell_s": tt.planned_dwell, "services": tt.services, "time_origin": tt.time_origin},
-            "units_range": [ops.units_min, ops.units_max], "baseline_units": ops.baseline_units,
-            "transfers": [{"line": net.lines[t.line].code, "platform": t.platform,
-                           "from_line": net.lines[t.src_line].code, "from_platform": t.src_platform}
-                          for t in net.transfers]}
+    return network_body(rt.network, rt.settings.horizon)
 
 
 @router.get("/models", dependencies=[ReadAuth], tags=["reference"])
@@ -147,7 +132,32 @@ def get_models(rt: RuntimeDep) -> dict:
     ens = rt.ensemble
     return {"api_version": API_VERSION, "state": rt.state.value, "error": rt.public(rt.error), "version": ens.version,
             "size": len(ens), "empty": len(ens) == 0, "reason": rt.public(getattr(ens, "reason", None)),
-            "models_dir": rt.settings.models_dir.name, "manifest": ens.manifest}
+            "models_dir": rt.settings.models_dir.name, "reload": _reload_body(rt), "manifest": ens.manifest}
+
+
+def _reload_body(rt: Runtime) -> dict | None:
+    r = rt.registry.last_reload
+    if r is None:
+        return None
+    return {"result": "ok" if r.ok else "failed", "at": r.at.isoformat(timespec="seconds"), "version": r.version,
+            "error": rt.public(r.error), "seconds": round(r.seconds, 3)}
+
+
+@router.post("/models/reload", dependencies=[WriteAuth], tags=["reference"],
+             responses={409: PROBLEM, 422: PROBLEM, 401: PROBLEM})
+async def reload_models(rt: RuntimeDep) -> dict:
+    """Load the models directory again, verify and warm the new set, and switch to it atomically. The old set
+    keeps serving when the new one fails (422 with the error; also in GET /models and resched_model_reload_failed).
+    SIGHUP does the same."""
+    try:
+        outcome = await asyncio.get_running_loop().run_in_executor(None, rt.reload)
+    except ReloadBusy as exc:
+        raise ProblemError(409, "reload-in-progress", "A model reload is running", str(exc)) from None
+    if not outcome.ok:
+        raise ProblemError(422, "reload-failed", "The new model set was not loaded",
+                           f"{rt.public(outcome.error)}; still serving {rt.ensemble.version}",
+                           serving=rt.ensemble.version)
+    return get_models(rt)
 
 
 @router.get("/healthz", tags=["operations"])

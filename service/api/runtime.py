@@ -1,8 +1,11 @@
 """The service's process-wide state and its lifecycle: network, database, model registry, workers.
 
-The model registry moves through named states (``loading -> warming -> ready`` or ``failed``), in a thread
-started by the lifespan so the server answers ``/healthz`` and ``/readyz`` (false) while models load.
-Warming solves one real state (the plant's, at a drawn episode start) so the first request is not cold.
+The model lifecycle is :class:`service.control.registry.ModelRegistry` (``loading -> warming -> ready`` or
+``failed``); the runtime runs its ``load()`` in a thread started by the lifespan so the server answers
+``/healthz`` and ``/readyz`` (false) while models load, and gives it the warm-up state (the plant's, at a
+drawn episode start, so the first request is not cold) and what to do once loaded (restore the previous
+plan). :meth:`Runtime.reload` (``POST /models/reload``, SIGHUP) loads the directory again while the current
+set serves and switches only when the new set verified and warmed.
 """
 
 from __future__ import annotations
@@ -11,21 +14,21 @@ import importlib.metadata
 import logging
 import re
 import subprocess
-import sys
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 from datetime import timedelta
-from enum import StrEnum
 
 from service.api.admission import Admission
 from service.api.codec import integers_from_body
-from service.control.controller import ControlConfig, Controller
-from service.control.ensemble import EmptyEnsemble, Predictor, load_predictor
+from service.control.controller import ControlConfig
+from service.control.predictor import Predictor
+from service.control.registry import ModelRegistry, ModelState, Reload, Served
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
-from service.network.case import Network, load_case
+from service.mpc.state import MpcState
+from service.network.case import Network
 from service.network.demand import expected_rates
+from service.network.loader import load_case
 from service.observability import metrics
 from service.settings import REPO, Settings
 from service.storage.database import make_engine, ping, sessions
@@ -51,29 +54,26 @@ def source_revision() -> str:
         return "unknown"
     return out.stdout.strip()[:40] if out.returncode == 0 and out.stdout.strip() else "unknown"
 
-
-class ModelState(StrEnum):
-    LOADING = "loading"
-    WARMING = "warming"
-    READY = "ready"
-    FAILED = "failed"
+__all__ = ["ModelState", "Runtime"]
 
 
 class Runtime:
     """Everything a request needs, built once per process (see :func:`service.api.app.create_app`)."""
 
     def __init__(self, settings: Settings, network: Network | None = None, predictor: Predictor | None = None):
+        s = settings
         self.settings = settings
-        self.network = network or load_case(settings.case)
+        self.network = network or load_case(s.case)
         self.expected = expected_rates(self.network)
-        self.engine = make_engine(settings.url, settings.sqlite_synchronous)
+        self.engine = make_engine(s.url, s.sqlite_synchronous)
         self.repo = Repository(sessions(self.engine))
-        self.state = ModelState.LOADING
-        self.error: str | None = None
-        self.ensemble: Predictor = EmptyEnsemble("not loaded yet")
-        self._given = predictor
-        self.controller: Controller | None = None
-        self.executor = ThreadPoolExecutor(settings.max_concurrency, thread_name_prefix="control")
+        self.registry = ModelRegistry(
+            self.network, s.models_dir,
+            ControlConfig(budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k,
+                          highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests),
+            warm_state=self._warm_state, predictor=predictor, torch_threads=s.torch_threads,
+            on_loaded=self._on_loaded)
+        self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")
         self.shadow_executor = ThreadPoolExecutor(1, thread_name_prefix="shadow")
         self.shadow_slot = threading.BoundedSemaphore(1)  # at most one shadow MILP queued or running
         self.admission = Admission(settings.max_concurrency, settings.queue_size, settings.queue_wait_s)
@@ -81,6 +81,25 @@ class Runtime:
         self.revision = settings.revision or source_revision()
         self._loader: threading.Thread | None = None
         self._stop = threading.Event()
+
+    # ------------------------------------------------------------------------------------------ the models
+
+    @property
+    def state(self) -> ModelState:
+        return self.registry.state
+
+    @property
+    def error(self) -> str | None:
+        return self.registry.error
+
+    @property
+    def ensemble(self) -> Predictor:
+        return self.registry.predictor
+
+    @property
+    def controller(self):
+        """The served controller, or None before the models are loaded."""
+        return None if self.registry.current is None else self.registry.current.controller
 
     # ------------------------------------------------------------------------------------------ lifecycle
 
@@ -107,37 +126,43 @@ class Runtime:
             self._stop.wait(self.settings.retention_interval_s)
 
     def _load(self) -> None:
-        s = self.settings
         try:
-            if self._stop.wait(s.warm_delay_s):
+            if self._stop.wait(self.settings.warm_delay_s):
                 return
-            predictor = self._given or load_predictor(s.models_dir, self.network)
-            if len(predictor) and "torch" in sys.modules:
-                sys.modules["torch"].set_num_threads(s.torch_threads)
-            self.ensemble = predictor
-            metrics.set_model_loaded(predictor.version)
-            metrics.set_build_info(self.version, self.revision, predictor.version)
-            log.info("models %s loaded: %d networks from %s", predictor.version, len(predictor),
-                     self.settings.models_dir.name)
-            self.controller = Controller(self.network, predictor, ControlConfig(
-                budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
-                warm_across_requests=s.warm_across_requests))
-            self._restore_previous_plan()
-            self.state = ModelState.WARMING
-            t = time.perf_counter()
-            spec = EpisodeSpec.draw(self.network, 0)
-            plant = Plant(self.network, self.expected, spec.s0, spec.depot)
-            res = self.controller.decide(plant.state(s.horizon), record=False)
-            log.info("warmed on s0=%d: %s via %s in %.3f s", spec.s0, res.outcome, res.source, time.perf_counter() - t)
-            self.state = ModelState.READY
-        except Exception as exc:  # noqa: BLE001 - a failed load is a state readiness reports, not a crash
-            self.error = f"{type(exc).__name__}: {exc}"
-            self.state = ModelState.FAILED
-            log.error("model registry failed: %s", self.error)
+            self.registry.load()
+            self._export()
         finally:
             self.refresh_ready()
 
-    def _restore_previous_plan(self) -> None:
+    def _warm_state(self) -> MpcState:
+        """The plant's state at a drawn episode start: the warm-up solves a real state."""
+        spec = EpisodeSpec.draw(self.network, 0)
+        return Plant(self.network, self.expected, spec.s0, spec.depot).state(self.settings.horizon)
+
+    def _on_loaded(self, served: Served) -> None:
+        self._restore_previous_plan(served)
+
+    def _export(self) -> None:
+        """Export what serves now (after a load or reload): the model version and the build info."""
+        current = self.registry.current
+        if current is not None:
+            metrics.set_model_loaded(current.predictor.version)
+            metrics.set_build_info(self.version, self.revision, current.predictor.version)
+            log.info("models %s serve: %d networks from %s", current.predictor.version, len(current.predictor),
+                     self.settings.models_dir.name)
+
+    def reload(self) -> Reload:
+        """Load, verify and warm the models directory again and switch to it (POST /models/reload, SIGHUP);
+        the old set keeps serving if the new one fails. Raises ``ReloadBusy`` while a reload runs."""
+        outcome = self.registry.reload()
+        metrics.model_reloads_total.labels("ok" if outcome.ok else "failed").inc()
+        metrics.model_reload_failed.set(0 if outcome.ok else 1)
+        if outcome.ok:
+            self._export()
+        self.refresh_ready()
+        return outcome
+
+    def _restore_previous_plan(self, served: Served) -> None:
         """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
         previous plan, survives a restart. Best effort: another case or horizon, or a database error, is skipped."""
         try:
@@ -148,7 +173,7 @@ class Runtime:
         except Exception as exc:  # noqa: BLE001 - without it the ladder starts from the initial plan, as before
             log.warning("previous plan not restored: %s: %s", type(exc).__name__, exc)
             return
-        self.controller.restore(int(body["s0"]), integers, self.settings.horizon)
+        served.controller.restore(int(body["s0"]), integers, self.settings.horizon)
         log.info("previous plan restored from the decision for s0=%d", body["s0"])
 
     def public(self, text: str | None) -> str | None:
@@ -174,7 +199,6 @@ class Runtime:
         self._stop.set()
         self.executor.shutdown(wait=True)
         self.shadow_executor.shutdown(wait=False, cancel_futures=True)
-        if self.controller is not None:
-            self.controller.close()
+        self.registry.close()
         self.engine.dispose()
         metrics.ready.set(0)

@@ -80,7 +80,7 @@ class RescheduleRequest(BaseModel):
 
 
 class AttemptOut(BaseModel):
-    source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
     iterations: int = Field(description="simplex iterations")
@@ -98,8 +98,12 @@ class Provenance(BaseModel):
 
 class Timings(BaseModel):
     queue: float | None = Field(None, description="wait in the admission queue for a solver worker (s)")
-    reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
-    infer: float = Field(description="ensemble inference (s)")
+    convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
+    # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
+    validate_s: float = Field(alias="validate", description="the validator on the state (s)")
+    assemble: float = Field(description="the LP/MILP arrays and loading them into HiGHS (s)")
+    reduce: float = Field(description="the ensemble's state reduction and normalisation (s; 0 without an ensemble)")
+    infer: float = Field(description="the networks' forward passes and decoding (s)")
     solve: float = Field(description="every LP/MILP attempt (s)")
     persist: float | None = Field(None, description="storing request and decision (s); null in a stored copy")
     total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")
@@ -127,11 +131,13 @@ class LineScheduleOut(BaseModel):
                                                "first) of the free services; axes [N-2, C]")
 
 
-class Decision(BaseModel):
+class DecisionOut(BaseModel):
+    """What to apply now (local service 2 on every platform); the core's value is ``mpc.state.Decision``."""
+
     lines: list[LineDecision]
 
 
-class Schedule(BaseModel):
+class ScheduleOut(BaseModel):
     lines: list[LineScheduleOut]
 
 
@@ -151,6 +157,6 @@ class RescheduleResponse(BaseModel):
     model_version: str
     provenance: Provenance
     timings: Timings
-    decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
-    schedule: Schedule | None = Field(description="the whole rescheduled window")
+    decision: DecisionOut | None = Field(description="local service 2 on every platform: what to apply now")
+    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")

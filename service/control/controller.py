@@ -6,8 +6,10 @@ threads (each its own ``Highs``) and the cheapest feasible of the batch wins. Wh
 ladder is (a) the shifted previous plan, (b) minimum composition in the planned order, (c) a short MILP.
 The whole call keeps to a wall-time budget: every solve gets the time that is left.
 
-Stages timed here: ``reduce`` (validation and problem assembly of the state), ``infer`` (the ensemble) and
-``solve`` (every LP/MILP attempt). The outcome is data (:class:`ControlResult`); only misuse raises.
+Stages timed here, each named for what it times: ``validate`` (the validator on the state), ``assemble``
+(the LP/MILP arrays and loading them into HiGHS, with the previous basis), ``reduce`` (the ensemble's state
+reduction and normalisation; 0 for a predictor without that stage), ``infer`` (the networks' forward passes
+and decoding) and ``solve`` (every LP/MILP attempt). The answer is data (:class:`ControlResult` with a :class:`ControlStatus`); only misuse raises.
 """
 
 from __future__ import annotations
@@ -16,27 +18,19 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Callable
 
-from service.control.ensemble import Predictor
+from service.control.predictor import Predictor, StagedPredictor
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
-from service.mpc.results import MpcResult, Status
-from service.mpc.solve import LpSession
+from service.mpc.results import ControlStatus, MpcResult, SolveStatus
+from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
-SHIFT, MIN_UNITS, MILP = "fallback:shift", "fallback:min_units", "fallback:milp"
-
-
-class Outcome(StrEnum):
-    """What a control call produced. Only ``ok`` carries a schedule."""
-
-    OK = "ok"
-    INFEASIBLE = "infeasible"  # every rung solved to infeasibility: no schedule satisfies the constraints
-    BUDGET_EXHAUSTED = "budget_exhausted"  # the time budget ran out before any rung found a schedule
+SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
 
 
 @dataclass(frozen=True)
@@ -61,13 +55,13 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class ControlResult:
-    outcome: Outcome
+    status: ControlStatus
     source: str | None  # "network:<rank>" or a fallback name; None without a schedule
     result: MpcResult | None
     attempts: tuple[Attempt, ...]
     networks_tried: int
     model_version: str
-    timings: dict[str, float] = field(default_factory=dict)  # s per stage: reduce, infer, solve
+    timings: dict[str, float] = field(default_factory=dict)  # s per stage: validate, assemble, reduce, infer, solve
     reason: str | None = None
 
     @property
@@ -80,7 +74,7 @@ class ControlResult:
 
     def decision(self) -> Decision:
         if self.result is None:
-            raise ValueError(f"a {self.outcome} control result carries no decision")
+            raise ValueError(f"a {self.status} control result carries no decision")
         return self.result.decision()
 
 
@@ -120,7 +114,10 @@ class Controller:
         clock, cfg = self.clock, self.config
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
-        session = LpSession(self.network, state, cfg.highs_threads)  # validates: StateError on misuse
+        check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        t_valid = clock()
+        problem, _ = assemble(self.network, state)
+        session = LpSession.assembled(problem, cfg.highs_threads)
         if cfg.warm_across_requests:
             with self._lock:
                 basis = self._basis.get(state.horizon)
@@ -131,19 +128,27 @@ class Controller:
                     pass
         t1 = clock()
         attempts: list[Attempt] = []
+        t_reduced = t1
+        candidates: list[Integers] = []
         try:
             with self._infer_lock:
-                candidates = list(self.ensemble.predict(state)) if len(self.ensemble) else []
+                if isinstance(self.ensemble, StagedPredictor) and len(self.ensemble):
+                    x = self.ensemble.reduce(state)
+                    t_reduced = clock()
+                    candidates = list(self.ensemble.infer(x))
+                elif len(self.ensemble):
+                    candidates = list(self.ensemble.predict(state))
         except Exception as exc:  # noqa: BLE001 - a broken network must not stop the fallbacks
             attempts.append(Attempt("infer", f"error: {type(exc).__name__}: {exc}"[:200], clock() - t1))
             candidates = []
         t2 = clock()
-        timings = {"reduce": t1 - t0, "infer": t2 - t1}
+        timings = {"validate": t_valid - t0, "assemble": t1 - t_valid, "reduce": t_reduced - t1,
+                   "infer": t2 - t_reduced}
 
-        def finish(outcome, source, res, tried, reason=None, model=None):
+        def finish(status, source, res, tried, reason=None, model=None):
             timings["solve"] = clock() - t2
-            out = ControlResult(outcome, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason)
-            if outcome == Outcome.OK and (record or state.horizon not in self._basis):
+            out = ControlResult(status, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason)
+            if status == ControlStatus.OK and (record or state.horizon not in self._basis):
                 self._remember(state, res, model, plan=record)
             return out
 
@@ -152,14 +157,14 @@ class Controller:
         k = max(1, cfg.top_k)
         for start in range(0, len(candidates), k):
             if deadline - clock() <= 0:
-                return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+                return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                               f"the {cfg.budget_s} s budget ran out after {tried} ensemble members")
             batch = list(enumerate(candidates[start:start + k], start))
             tried += len(batch)
             wins = self._solve_batch(session, batch, deadline, attempts)
             if wins:
                 rank, res, model = min(wins, key=lambda w: (w[1].objective, w[0]))
-                return finish(Outcome.OK, f"network:{rank}", res, tried, model=model)
+                return finish(ControlStatus.OK, f"network:{rank}", res, tried, model=model)
 
         # --- the fallback ladder
         with self._lock:
@@ -170,17 +175,17 @@ class Controller:
             shift = prev[1]  # the same state again (a retry): the same plan
         else:
             shift = initial_plan(self.network, state.horizon)
-        for source, ints in ((SHIFT, shift), (MIN_UNITS, keep_order(self.network, state.horizon))):
+        for source, ints in ((SHIFT, shift), (KEEP_ORDER, keep_order(self.network, state.horizon))):
             left = deadline - clock()
             if left <= 0:
-                return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+                return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                               f"the {cfg.budget_s} s budget ran out before {source}")
             res = self._attempt(session.model, source, ints, left, attempts)
             if res.status.feasible:
-                return finish(Outcome.OK, source, res, tried, model=session.model)
+                return finish(ControlStatus.OK, source, res, tried, model=session.model)
         left = min(cfg.milp_s, deadline - clock())
         if left <= 0:
-            return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
+            return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
         t = clock()
         # A short MILP, warm-started from the best prediction (or the shifted plan): an incumbent from the start.
         milp = HighsModel(session.problem, cfg.highs_threads)
@@ -190,12 +195,12 @@ class Controller:
             res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
         if res.status.feasible:
-            return finish(Outcome.OK, MILP, res, tried)
-        if res.status == Status.INFEASIBLE:
-            return finish(Outcome.INFEASIBLE, None, None, tried,
+            return finish(ControlStatus.OK, MILP, res, tried)
+        if res.status == SolveStatus.INFEASIBLE:
+            return finish(ControlStatus.INFEASIBLE, None, None, tried,
                           "no schedule satisfies the constraints: every ensemble member and fallback plan is infeasible "
                           "and the MILP proves the state infeasible (check depot stock, history times and compositions)")
-        return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+        return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                       f"no feasible schedule found: the MILP ended with status {res.status.value} within {left:.3g} s")
 
     # ------------------------------------------------------------------------------------------ helpers
@@ -207,7 +212,7 @@ class Controller:
             res = model.solve_fixed(ints, time_limit)
         except ValueError as exc:  # a prediction of the wrong shape (StateError): that member is skipped
             attempts.append(Attempt(source, f"error: {exc}"[:200], self.clock() - t))
-            return MpcResult(Status.ERROR, None, None, None, 0.0, 0)
+            return MpcResult(SolveStatus.ERROR, None, None, None, 0.0, 0)
         attempts.append(Attempt(source, res.status.value, self.clock() - t, res.iterations, res.objective))
         return res
 

@@ -8,7 +8,7 @@ import platform
 from pathlib import Path
 
 from service.learning.parallel import BACKENDS, make_executor
-from service.network.case import load_case
+from service.network.loader import load_case
 
 REPO_MODELS = Path(__file__).resolve().parents[2] / "models"
 

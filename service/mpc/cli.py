@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
-from service.network.case import load_case
+from service.network.loader import load_case
 
 CONTROLLERS = ("milp",)
 

@@ -1,7 +1,7 @@
-"""The fixed-integer NLP (MODEL.md B.7): the nonlinear index of B.6 under the LP's own constraints, by Ipopt.
+"""The fixed-integer NLP (docs/model.md (41)): the nonlinear index (28) under the LP's own constraints, by Ipopt.
 
 Why: the LP prices every delay at its bound Δ (the linear index), so it pushes departures towards the latest
-allowed time (MODEL.md I.3); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
+allowed time (docs/model.md (27)); the paper's learning + NLP variants (IV, VI) keep the predicted integers and
 re-optimise the continuous variables on the index the evaluation measures. The rows and bounds are exactly the
 LP's (:func:`service.mpc.problem.build_problem`) with the integer columns fixed by bounds, so the LP solution with
 the same integers is a feasible start point, and Ipopt starts there.
@@ -30,11 +30,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import casadi
 import numpy as np
 
-from service.mpc.episode import Controller, timed
+from service.mpc.episode import Answer, EpisodeController, NoSchedule, timed
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, integer_values, schedule
-from service.mpc.results import MpcResult, Status
-from service.mpc.state import HISTORY, Integers, MpcState, validate_state
+from service.mpc.results import MpcResult, SolveStatus
+from service.mpc.state import HISTORY, Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 FEAS_TOL = 1e-6  # s or passengers: Ipopt's constraint tolerance, and the most a returned point may violate a row
@@ -44,7 +45,7 @@ IPOPT = {
     # tolerance. Keep them exact.
     "ipopt.bound_relax_factor": 0.0,
     "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes",
-    # Early termination, the paper's rule in Ipopt's terms (MODEL.md C.3: stop once the objective stops
+    # Early termination, the paper's rule in Ipopt's terms (docs/model.md (41): stop once the objective stops
     # improving): on some Beijing states the multipliers grow without limit (dual infeasibility 1e11-1e14 once
     # the barrier is small), no dual tolerance is ever met, and Ipopt crawls for hundreds of iterations
     # (361-637 measured) for < 0.01 % of the objective. So "acceptable" = feasible, complementarity <= 1e-2 and a relative
@@ -56,12 +57,12 @@ IPOPT = {
 # Ipopt's return statuses as outcomes (the acceptable level is the early termination above); any other
 # (restoration failure, an evaluation error) is an error.
 _STATUS = {
-    "Solve_Succeeded": Status.OPTIMAL,
-    "Solved_To_Acceptable_Level": Status.OPTIMAL,
-    "Maximum_WallTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT,
-    "Maximum_Iterations_Exceeded": Status.TIME_LIMIT,
-    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Solve_Succeeded": SolveStatus.OPTIMAL,
+    "Solved_To_Acceptable_Level": SolveStatus.OPTIMAL,
+    "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_CpuTime_Exceeded": SolveStatus.TIME_LIMIT,
+    "Maximum_Iterations_Exceeded": SolveStatus.TIME_LIMIT,
+    "Infeasible_Problem_Detected": SolveStatus.INFEASIBLE,
 }
 
 
@@ -85,7 +86,7 @@ class Quadratic:
 
 
 def nonlinear_objective(network: Network, problem: Problem) -> Quadratic:
-    """The index of MODEL.md B.6 (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
+    """The index of docs/model.md (28) (as ``cost.nonlinear_cost``) over the LP cost's free services and columns."""
     w, T = network.cost, network.timetable.interval
     rows, cols, vals = [], [], []
     c = np.zeros(len(problem.cost))
@@ -158,10 +159,10 @@ class NlpModel:
         try:
             sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=p.row_lower[self.rows], ubg=p.row_upper[self.rows])
         except RuntimeError:  # casadi raises where Ipopt itself fails (e.g. an evaluation error)
-            return MpcResult(Status.ERROR, None, None, None, time.perf_counter() - t0, 0)
+            return MpcResult(SolveStatus.ERROR, None, None, None, time.perf_counter() - t0, 0)
         elapsed = time.perf_counter() - t0
         stats = solver.stats()
-        status = _STATUS.get(stats["return_status"], Status.ERROR)
+        status = _STATUS.get(stats["return_status"], SolveStatus.ERROR)
         iterations = int(stats.get("iter_count", 0))
         if not status.feasible:
             return MpcResult(status, None, None, None, elapsed, iterations)
@@ -180,7 +181,7 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     it is, since the NLP has the same feasible set. ``build_time`` is the assembly (and that LP, if solved);
     ``solve_time`` is casadi's set-up of Ipopt and the solve.
     """
-    validate_state(network, state)
+    check_state(network, state)
     t0 = time.perf_counter()
     problem = build_problem(network, state)
     ncol = len(problem.cost)
@@ -194,7 +195,7 @@ def solve_nlp(network: Network, state: MpcState, integers: Integers, start: MpcR
     return replace(res, build_time=build)
 
 
-def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.0) -> Controller:
+def nlp_controller(network: Network, inner: EpisodeController, time_limit: float = 240.0) -> EpisodeController:
     """The inner controller picks the integers (and its LP is the start); the NLP re-optimises the times.
 
     Learning + NLP (paper IV, VI): the served learned controller answers as always (first feasible network,
@@ -204,8 +205,10 @@ def nlp_controller(network: Network, inner: Controller, time_limit: float = 240.
     """
 
     @timed
-    def control(state: MpcState):
+    def control(state: MpcState) -> Answer:
         out = inner(state)
+        if out.decision is None or out.result is None or out.result.integers is None:
+            return NoSchedule(out.status, out.reason or "the inner controller found no schedule")
         res = solve_nlp(network, state, out.result.integers, out.result, time_limit - out.time)
         if res.status.feasible:
             return res.decision(), f"{out.source}+nlp", res

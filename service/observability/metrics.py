@@ -23,7 +23,7 @@ PlatformCollector(registry=REGISTRY)
 #: ``outcome`` of POST /reschedule: ok, infeasible and budget_exhausted are answers (200); the rest are refusals.
 OUTCOMES = ("ok", "infeasible", "budget_exhausted", "invalid", "bad_request", "unauthorized", "conflict",
             "overloaded", "too_large", "error")
-STAGES = ("queue", "reduce", "infer", "solve", "persist", "total")
+STAGES = ("queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total")
 STAGE_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 240.0)
 
 requests_total = Counter("resched_requests", "POST /reschedule requests by outcome", ["outcome"], registry=REGISTRY)

@@ -9,13 +9,17 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
+from functools import wraps
+from typing import ParamSpec, TypeVar
 
 from sqlalchemy import delete, select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import sessionmaker
 
+from service.errors import StorageError
 from service.storage.models import DecisionRecord, RequestRecord
 from service.storage.packing import pack, unpack
 
@@ -26,6 +30,22 @@ PRUNE_BATCH = 500
 def response_of(row: DecisionRecord) -> dict | None:
     """The stored answer of a decision row (compressed, or plain JSON in an unconverted old row)."""
     return unpack(row.response_z) if row.response_z is not None else row.response
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _storage(method: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Translate SQLAlchemy's errors into :class:`StorageError` at this boundary, naming the operation."""
+
+    @wraps(method)
+    def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        try:
+            return method(*args, **kwargs)
+        except SQLAlchemyError as exc:
+            raise StorageError(f"{method.__name__}: {type(exc).__name__}: {exc}") from exc
+
+    return run
 
 
 def body_hash(body: dict) -> str:
@@ -57,9 +77,12 @@ class NewDecision:
 
 
 class Repository:
+    """Reads and writes requests and decisions; every database failure is a :class:`StorageError`."""
+
     def __init__(self, sessions: sessionmaker):
         self.sessions = sessions
 
+    @_storage
     def find_request(self, request_id: str, digest: str) -> Stored | None:
         """The stored answer of ``request_id`` (``conflict`` if its body differs), or None if unknown."""
         with self.sessions() as s:
@@ -71,6 +94,7 @@ class Repository:
             d = row.decision
             return Stored(d.id if d else None, response_of(d) if d else None)
 
+    @_storage
     def save(self, request_id: str | None, received_at: datetime, digest: str, body: dict,
              decision: NewDecision) -> Stored:
         """Store the request and its decision in one transaction.
@@ -98,6 +122,7 @@ class Repository:
                 return found
         return Stored(decision.id, decision.response)
 
+    @_storage
     def last_ok_response(self) -> dict | None:
         """The response of the latest stored decision with a schedule (status ok), or None."""
         with self.sessions() as s:
@@ -105,11 +130,13 @@ class Repository:
                             .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
             return None if row is None else response_of(row)
 
+    @_storage
     def get_decision(self, decision_id: str) -> dict | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)
             return None if row is None else response_of(row)
 
+    @_storage
     def request_body(self, decision_id: str) -> dict | None:
         """The request body a decision answered."""
         with self.sessions() as s:
@@ -119,6 +146,7 @@ class Repository:
             req = row.request
             return unpack(req.body_z) if req.body_z is not None else req.body
 
+    @_storage
     def prune(self, older_than: timedelta, now: datetime | None = None) -> int:
         """Delete requests received before ``now - older_than`` with their decisions, in batches (short
         transactions: the service keeps writing meanwhile). Returns the number of requests deleted."""
@@ -139,6 +167,7 @@ class Repository:
                      cutoff.isoformat(timespec="seconds"))
         return deleted
 
+    @_storage
     def set_shadow(self, decision_id: str, objective: float | None, gap: float | None) -> None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)
@@ -146,6 +175,7 @@ class Repository:
                 row.shadow_objective, row.shadow_gap = objective, gap
                 s.commit()
 
+    @_storage
     def shadow(self, decision_id: str) -> tuple[float | None, float | None] | None:
         with self.sessions() as s:
             row = s.get(DecisionRecord, decision_id)

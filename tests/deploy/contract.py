@@ -40,8 +40,8 @@ EXPOSED = COUNTERS | GAUGES | PROCESS | {h + s for h in HISTOGRAMS for s in HIST
 
 OUTCOMES = {"ok", "infeasible", "budget_exhausted", "invalid", "bad_request", "unauthorized", "conflict",
             "overloaded", "too_large", "error"}
-STAGES = {"queue", "reduce", "infer", "solve", "persist", "total"}
-SOURCE = re.compile(r"^(network:\d+|fallback:(shift|min_units|milp))$")
+STAGES = {"queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
+SOURCE = re.compile(r"^(network:\d+|fallback:(shift|keep_order|milp))$")
 CONTROL_STEP_S = 240
 
 
