@@ -48,7 +48,11 @@ RUN pip install --no-deps ".[postgres]" && pip check
 # -------------------------------------------------------------------------------------------- runtime
 FROM ${PYTHON_IMAGE} AS runtime
 
+# The source revision shown in resched_build_info: docker build --build-arg REVISION=$(git rev-parse HEAD) .
+ARG REVISION=unknown
+
 LABEL org.opencontainers.image.title="resched" \
+      org.opencontainers.image.revision="${REVISION}" \
       org.opencontainers.image.description="Real-time train rescheduling service (learning-based MPC)"
 
 # One uvicorn process per container; scale with containers. One thread per native library by default so
@@ -61,6 +65,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     OMP_NUM_THREADS=1 \
     MKL_NUM_THREADS=1 \
     OPENBLAS_NUM_THREADS=1 \
+    RESCHED_REVISION=${REVISION} \
     RESCHED_HOST=0.0.0.0 \
     RESCHED_PORT=8000 \
     RESCHED_DATA_DIR=/var/lib/resched \

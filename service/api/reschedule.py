@@ -127,6 +127,9 @@ def _observe(cr: ControlResult, timings: dict) -> None:
     metrics.requests_total.labels(cr.status.value).inc()
     if not ok:
         log.warning("no schedule: %s (%s)", cr.status.value, cr.reason)
+    for a in cr.attempts:  # a network or solver that raised: answered by the next rung, but worth a look
+        if a.status.startswith("error"):
+            log.warning("%s failed: %s", a.source, a.status)
     for stage, v in timings.items():
         metrics.stage_seconds.labels(stage).observe(v)
     metrics.ensemble_attempts.observe(cr.networks_tried)
