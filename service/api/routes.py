@@ -51,8 +51,8 @@ def admit(rt: RuntimeDep) -> None:
 
 
 def stream_of(request: Request, req: RescheduleRequest) -> str | None:
-    """The dispatch stream a request names (a ``stream`` field, or the ``X-Stream`` header), if any."""
-    return getattr(req, "stream", None) or request.headers.get("x-stream")
+    """The dispatch stream a request names (a ``stream`` field, or the ``X-Resched-Stream`` header), if any."""
+    return getattr(req, "stream", None) or request.headers.get("x-resched-stream")
 
 
 @router.post("/reschedule", dependencies=[WriteAuth, Depends(admit)], response_model=None, tags=["control"],

@@ -43,3 +43,10 @@ def test_text_format_appends_fields():
     finally:
         logging.getLogger().removeHandler(handler)
     assert out.getvalue().rstrip().endswith("INFO resched.request GET /models status=200 id=-")
+
+
+def test_stream_header_is_logged(client, tiny, caplog):
+    with caplog.at_level(logging.INFO, logger="resched.request"):
+        client.post("/reschedule", json=plant_body(tiny), headers={"x-resched-stream": "line-8"})
+    (rec,) = [r for r in caplog.records if r.name == "resched.request" and "/reschedule" in r.getMessage()]
+    assert rec.fields["stream"] == "line-8"
