@@ -10,6 +10,8 @@
     /problems/not-ready              503     error         models not loaded and warmed yet, or the database is down
     /problems/storage-unavailable    503     error         the decision could not be stored (it is not served)
     /problems/http-400               400     bad_request   a body the framework cannot parse
+    /problems/reload-failed          422     -             POST /models/reload: the new set did not verify or warm
+    /problems/reload-in-progress     409     -             POST /models/reload while a reload runs
     /problems/not-found              404     -             no such schedule or path
     /problems/method-not-allowed     405     -
     /problems/internal-error         500     error         a bug; the body carries no internals

@@ -12,17 +12,17 @@ from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
-from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.admission import Refused
 from service.api.codec import network_body
+from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.problems import MEDIA_TYPE, ProblemError
 from service.api.request_log import note
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
-from service.control.registry import ReloadBusy
 from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
+from service.control.registry import ReloadBusy
 from service.control.controller import ControlStatus
 from service.observability import metrics
 

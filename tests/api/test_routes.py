@@ -246,3 +246,12 @@ def test_previous_plan_survives_a_restart(tmp_path, database_url, tiny):
 
 def same_plan(a, b) -> bool:
     return all(np.array_equal(x, y) for x, y in zip(a.units + a.order, b.units + b.order))
+
+
+def test_a_body_that_cannot_be_parsed_is_a_counted_400(client):
+    from service.observability import metrics
+
+    before = metrics.requests_total.labels("bad_request")._value.get()
+    r = client.post("/reschedule", content=b"\xff\xfe{", headers={"content-type": "application/json"})
+    assert r.status_code == 400 and r.headers["content-type"] == PROBLEM
+    assert metrics.requests_total.labels("bad_request")._value.get() == before + 1
