@@ -100,7 +100,7 @@ class Settings(BaseSettings):
         return v
 
     @model_validator(mode="after")
-    def _budgets(self) -> "Settings":
+    def _budgets(self) -> Settings:
         if self.milp_fallback_s > self.budget_s:
             raise ValueError(f"RESCHED_MILP_FALLBACK_S = {self.milp_fallback_s} exceeds RESCHED_BUDGET_S = {self.budget_s}")
         return self

@@ -69,7 +69,7 @@ class Admission:
         self._publish()
         try:
             await asyncio.wait_for(asyncio.shield(fut), self.wait_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             if fut.done() and not fut.cancelled():  # the slot came in the same instant: take it
                 return self.clock() - t0
             self._drop(fut)

@@ -19,9 +19,9 @@ from service.api.middleware import BodyLimit
 from service.api.request_log import RequestLog
 from service.api.routes import router
 from service.api.runtime import Runtime
-from service.control.registry import ReloadBusy
 from service.api.version import API_VERSION
 from service.control.predictor import Predictor
+from service.control.registry import ReloadBusy
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.settings import Settings, load_settings
@@ -72,7 +72,8 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
     # With a key and protected reads, the API document is a read like any other: served by routes that check it.
     keyed_docs = settings.api_key is not None and settings.protect_reads
     app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan,
-                  **({"openapi_url": None, "docs_url": None, "redoc_url": None} if keyed_docs else {}))
+                  openapi_url=None if keyed_docs else "/openapi.json", docs_url=None if keyed_docs else "/docs",
+                  redoc_url=None if keyed_docs else "/redoc")
     problems.install(app)
     app.include_router(router)
     if keyed_docs:
@@ -100,5 +101,5 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
             app.openapi_schema = schema
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the schema
     return app

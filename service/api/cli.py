@@ -56,7 +56,6 @@ def serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from service.api.app import create_app
-
     from service.observability.logs import configure
 
     settings = _settings(host=args.host, port=args.port)

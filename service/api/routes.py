@@ -22,8 +22,8 @@ from service.api.runtime import ModelState, Runtime
 from service.api.schemas import RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
-from service.control.registry import ReloadBusy
 from service.control.controller import ControlStatus
+from service.control.registry import ReloadBusy
 from service.observability import metrics
 
 router = APIRouter()
@@ -65,7 +65,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Reque
     Waits in the admission queue (FIFO) while every solver worker is busy; 429 only when the queue is full or
     the wait passes ``RESCHED_QUEUE_WAIT_S``."""
     note(request, request_id=req.request_id, stream=stream_of(request, req))
-    if rt.state != ModelState.READY or rt.controller is None:
+    if rt.state != ModelState.READY or rt.registry.current is None:
         raise _not_ready(rt)
     try:
         waited = await rt.admission.acquire()
@@ -74,7 +74,9 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Reque
     t = time.perf_counter()
     try:
         loop = asyncio.get_running_loop()
-        served = rt.registry.current  # read once: a reload swaps it, this request keeps the set it started with
+        # Read once, after the wait: a reload swaps it, and this request keeps the set it started on.
+        served = rt.registry.current
+        assert served is not None  # once ready, a set is always served (a failed reload keeps the old one)
         sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, served.controller,
                              len(served.predictor))
         body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc),

@@ -113,11 +113,11 @@ class Runtime:
         self._loader = threading.Thread(target=self._load, name="model-loader", daemon=True)
         self._loader.start()
         if self.settings.retention_days is not None:
-            threading.Thread(target=self._retain, name="retention", daemon=True).start()
+            age = timedelta(days=self.settings.retention_days)
+            threading.Thread(target=self._retain, args=(age,), name="retention", daemon=True).start()
 
-    def _retain(self) -> None:
-        """Every ``retention_interval_s`` (first at start-up), delete what is older than ``retention_days``."""
-        age = timedelta(days=self.settings.retention_days)
+    def _retain(self, age: timedelta) -> None:
+        """Every ``retention_interval_s`` (first at start-up), delete what is older than ``age``."""
         while not self._stop.is_set():
             try:
                 metrics.retention_deleted_total.inc(self.repo.prune(age))

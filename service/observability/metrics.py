@@ -10,8 +10,15 @@ query used them. Metrics of a ratio end in ``_ratio`` (Prometheus' naming for a 
 from __future__ import annotations
 
 import prometheus_client
-from prometheus_client import (CollectorRegistry, Counter, Gauge, Histogram, PlatformCollector, ProcessCollector,
-                               generate_latest)
+from prometheus_client import (
+    CollectorRegistry,
+    Counter,
+    Gauge,
+    Histogram,
+    PlatformCollector,
+    ProcessCollector,
+    generate_latest,
+)
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
 prometheus_client.disable_created_metrics()

@@ -28,7 +28,7 @@ class RequestRecord(Base):
     # that were never converted (none after the 0002 upgrade) and stays NULL otherwise.
     body: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     body_z: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
-    decision: Mapped["DecisionRecord | None"] = relationship(back_populates="request", uselist=False)
+    decision: Mapped[DecisionRecord | None] = relationship(back_populates="request", uselist=False)
 
 
 class DecisionRecord(Base):

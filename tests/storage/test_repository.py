@@ -138,3 +138,16 @@ def test_parse_age():
     assert parse_age("2w") == timedelta(weeks=2)
     with pytest.raises(ValueError, match="bad age"):
         parse_age("30 days")
+
+
+def test_database_failures_are_storage_errors(tmp_path):
+    """A database without the schema (or one that is down) fails as StorageError naming the operation."""
+    from service.errors import StorageError
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'empty.sqlite'}")  # never migrated: no tables
+    repo = Repository(sessions(engine))
+    with pytest.raises(StorageError, match="get_decision"):
+        repo.get_decision("0" * 32)
+    with pytest.raises(StorageError, match="save"):
+        repo.save(None, now(), "d", {}, decision("x"))
+    engine.dispose()

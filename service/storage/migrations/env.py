@@ -6,7 +6,7 @@ from sqlalchemy import create_engine
 from service.storage.models import Base
 
 config = context.config
-engine = config.attributes.get("engine") or create_engine(config.get_main_option("sqlalchemy.url"))
+engine = config.attributes.get("engine") or create_engine(config.get_main_option("sqlalchemy.url") or "")
 
 with engine.connect() as connection:
     sqlite = connection.dialect.name == "sqlite"

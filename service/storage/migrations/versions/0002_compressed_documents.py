@@ -8,10 +8,10 @@ New rows store ``requests.body_z`` and ``decisions.response_z`` (zlib-compressed
 service/storage/packing.py) and leave the JSON columns NULL. Existing rows are converted in batches, so the
 upgrade also shrinks a database that grew before it. The downgrade restores the JSON columns.
 """
-import sqlalchemy as sa
 import zlib
 
 import orjson
+import sqlalchemy as sa
 from alembic import op
 
 revision = "0002"
