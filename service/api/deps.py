@@ -60,7 +60,8 @@ def require_key(settings: SettingsDep, header: ApiKey, token: BearerKey) -> None
 
 
 def require_key_for_reads(settings: SettingsDep, header: ApiKey, token: BearerKey) -> None:
-    """Reads: the API key only when ``protect_reads`` is set."""
+    """Reads: the API key when one is configured, unless ``protect_reads`` is turned off. Stored schedules are
+    operational data; /healthz, /readyz and /metrics do not use this (probes and scrapers carry no key)."""
     if settings.protect_reads:
         _check(settings, header, token)
 

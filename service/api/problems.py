@@ -9,6 +9,7 @@ POST /reschedule.
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,10 +18,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from service.api.request_log import note
 from service.api.version import API_VERSION
 from service.errors import ReschedError
 from service.observability import metrics
 
+log = logging.getLogger("resched.api")
 MEDIA_TYPE = "application/problem+json"
 RESCHEDULE_PATH = "/reschedule"
 MAX_JSON_DEPTH = 8  # the request body nests 5 deep (body > lines > line > rates > row); deeper is refused (422)
@@ -53,9 +56,10 @@ TYPES: dict[str, ProblemKind] = {
         "different body it is refused. Use a new id for a new state."), "conflict"),
     "too-large": ProblemKind(413, "Request body too large", (
         "The body (declared Content-Length or streamed) exceeds RESCHED_MAX_BODY_BYTES."), "too_large"),
-    "overloaded": ProblemKind(429, "Too many requests in flight", (
-        "RESCHED_MAX_CONCURRENCY control calls are running; retry after the Retry-After header's seconds."),
-        "overloaded"),
+    "overloaded": ProblemKind(429, "Too many requests waiting", (
+        "The admission queue in front of the solver workers is full (RESCHED_QUEUE_SIZE requests waiting), or "
+        "this request waited longer than RESCHED_QUEUE_WAIT_S for a worker; retry after the Retry-After "
+        "header's seconds."), "overloaded"),
     "not-ready": ProblemKind(503, "The service is not ready", (
         "The models are still loading or warming, or they failed to load (GET /models says why). Poll "
         "GET /readyz."), "error"),
@@ -66,9 +70,14 @@ TYPES: dict[str, ProblemKind] = {
     "method-not-allowed": ProblemKind(405, "Method not allowed", "The path exists but not with this method.",
                                       None),
     "bad-request": ProblemKind(400, "Bad request", "The request could not be read as HTTP (e.g. a malformed "
-                               "header).", None),
+                               "header or a body the framework cannot parse).", "bad_request"),
     "http-error": ProblemKind(400, "HTTP error", "Another refusal at the HTTP level; the status says which.",
                               None),
+    "reload-failed": ProblemKind(422, "The new model set was not loaded", (
+        "POST /models/reload: the models directory did not verify, load or warm; the old set still serves and "
+        "GET /models says why."), None),
+    "reload-in-progress": ProblemKind(409, "A model reload is running", (
+        "POST /models/reload while another reload runs; retry when it has finished."), None),
     "internal-error": ProblemKind(500, "Internal error", (
         "A bug in the service; the body carries no internals and the error is logged. The tests fuzz the "
         "endpoint so that no input reaches this."), "error"),
@@ -110,6 +119,8 @@ def problem_response(status: int, slug: str, title: str, detail: str, instance: 
 
 
 def _count(request: Request, outcome: str | None) -> None:
+    if outcome:
+        note(request, outcome=outcome)
     if outcome and request.method == "POST" and request.url.path == RESCHEDULE_PATH:
         metrics.requests_total.labels(outcome).inc()
 
@@ -154,12 +165,15 @@ async def _validation(request: Request, exc: RequestValidationError) -> JSONResp
 
 
 async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400:  # a body Starlette cannot parse (e.g. broken multipart or encoding)
+        _count(request, "bad_request")
     slug = {404: "not-found", 405: "method-not-allowed", 400: "bad-request"}.get(exc.status_code, "http-error")
     return problem_response(exc.status_code, slug, TYPES[slug].title, str(exc.detail), request.url.path,
                             getattr(exc, "headers", None))
 
 
 async def _internal(request: Request, exc: Exception) -> JSONResponse:
+    log.error("internal error on %s %s", request.method, request.url.path, exc_info=exc)
     _count(request, "error")
     return problem_response(500, "internal-error", "Internal error",
                             "the server failed on this request; it has been logged", request.url.path)

@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import logging
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from enum import StrEnum
 from pathlib import Path
 
 from service.control.controller import ControlConfig, Controller
 from service.control.predictor import EmptyEnsemble, Predictor
+from service.errors import ReschedError
 from service.mpc.state import MpcState
 from service.network.case import Network
 
@@ -32,6 +35,22 @@ class ModelState(StrEnum):
     WARMING = "warming"
     READY = "ready"
     FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class Reload:
+    """The outcome of the last reload: ``ok``, when, the version it switched to, or the error that kept the
+    previous set serving; ``seconds`` it took (load, verify, warm)."""
+
+    ok: bool
+    at: datetime
+    version: str | None
+    error: str | None
+    seconds: float
+
+
+class ReloadBusy(ReschedError):
+    """A reload was asked for while one is running."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +96,8 @@ class ModelRegistry:
         self.error: str | None = None
         self.current: Served | None = None
         self._pending: Served | None = None  # loaded, being warmed
+        self.last_reload: Reload | None = None
+        self._reload_lock = threading.Lock()
 
     @property
     def predictor(self) -> Predictor:
@@ -94,27 +115,63 @@ class ModelRegistry:
         """Load the ensemble, build and warm its controller, then serve it; a failure is the state ``failed``."""
         try:
             self.state = ModelState.LOADING
-            predictor = self._given or load_predictor(self.models_dir, self.network)
-            if len(predictor) and self._torch_threads and "torch" in sys.modules:
-                sys.modules["torch"].set_num_threads(self._torch_threads)
-            served = Served(predictor, Controller(self.network, predictor, self.config))
-            self._pending = served
-            if self._on_loaded is not None:
-                self._on_loaded(served)
-            self.state = ModelState.WARMING
-            if self._warm_state is not None:
-                t = time.perf_counter()
-                res = served.controller.decide(self._warm_state(), record=False)
-                log.info("warmed: %s via %s in %.3f s", res.status, res.source, time.perf_counter() - t)
-            previous, self.current, self._pending = self.current, served, None
+            self._swap(self._build(on_warming=lambda: setattr(self, "state", ModelState.WARMING)))
             self.error = None
             self.state = ModelState.READY
-            if previous is not None:
-                previous.controller.close()
         except Exception as exc:  # noqa: BLE001 - a failed load is a state readiness reports, not a crash
             self.error = f"{type(exc).__name__}: {exc}"
             self.state = ModelState.FAILED
             log.error("model registry failed: %s", self.error)
+
+    def reload(self) -> Reload:
+        """Load the models directory again, verify and warm the new set while the current one keeps serving,
+        then switch in one assignment. A failure leaves the current set serving (and the state as it was) and
+        is reported in :attr:`last_reload`; with nothing served yet (a failed start) a success makes it ready.
+        One reload at a time: a second one meanwhile raises :class:`ReloadBusy`."""
+        if not self._reload_lock.acquire(blocking=False):
+            raise ReloadBusy("a model reload is already running")
+        t = time.perf_counter()
+        try:
+            served = self._build(pending=False)
+            self._swap(served)
+            self.error, self.state = None, ModelState.READY
+            self.last_reload = Reload(True, datetime.now(timezone.utc), served.predictor.version, None,
+                                      time.perf_counter() - t)
+            log.info("models reloaded: %s serves (%.1f s)", served.predictor.version, time.perf_counter() - t)
+        except Exception as exc:  # noqa: BLE001 - a bad new set is an answer, the old set keeps serving
+            self.last_reload = Reload(False, datetime.now(timezone.utc), None, f"{type(exc).__name__}: {exc}",
+                                      time.perf_counter() - t)
+            log.error("model reload failed, %s still serves: %s", self.predictor.version, self.last_reload.error)
+        finally:
+            self._reload_lock.release()
+        return self.last_reload
+
+    def _build(self, on_warming: Callable[[], None] | None = None, pending: bool = True) -> Served:
+        """Load (verifying checksums and case), build the controller and warm it on one real state."""
+        predictor = self._given or load_predictor(self.models_dir, self.network)
+        if len(predictor) and self._torch_threads and "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(self._torch_threads)
+        served = Served(predictor, Controller(self.network, predictor, self.config))
+        if pending:
+            self._pending = served
+        if self._on_loaded is not None:
+            self._on_loaded(served)
+        if on_warming is not None:
+            on_warming()
+        if self._warm_state is not None:
+            t = time.perf_counter()
+            res = served.controller.decide(self._warm_state(), record=False)
+            log.info("warmed: %s via %s in %.3f s", res.status, res.source, time.perf_counter() - t)
+        return served
+
+    def _swap(self, served: Served) -> None:
+        """Serve ``served`` from now on. The previous controller is closed only after a whole budget has passed:
+        a request that started on it still finishes on it."""
+        previous, self.current, self._pending = self.current, served, None
+        if previous is not None:
+            timer = threading.Timer(2 * self.config.budget_s + 5, previous.controller.close)
+            timer.daemon = True
+            timer.start()
 
     def close(self) -> None:
         if self.current is not None:
