@@ -2,19 +2,32 @@
 
 :func:`load_settings` turns a pydantic validation error into :class:`SettingsError` whose message names the
 environment variable and the bad value, so a misconfigured deployment fails at start-up with something useful.
+It is strict: a ``RESCHED_*`` variable that is no setting (a typo such as ``RESCHED_BUGDET_S``) stops start-up
+with the closest valid name, instead of being silently ignored.
 """
 
 from __future__ import annotations
 
+import difflib
+import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Literal
 
-from pydantic import AliasChoices, Field, SecretStr, ValidationError, model_validator
+from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.errors import SettingsError
 
 REPO = Path(__file__).resolve().parents[1]
 ENV_PREFIX = "RESCHED_"
+#: ``RESCHED_*`` names that are not settings of the service: docker-compose's (image, published address), the
+#: PostgreSQL binaries of the test server, and anything under ``RESCHED_TEST_`` (test harness).
+NOT_SETTINGS = frozenset({"RESCHED_IMAGE", "RESCHED_PUBLISH", "RESCHED_PG_BINDIR"})
+NOT_SETTINGS_PREFIX = "RESCHED_TEST_"
+#: The API key of .env.example: a deployment that copied the example without replacing it must not start.
+API_KEY_PLACEHOLDER = "change-me"
+API_KEY_MIN_LENGTH = 16
 
 
 class Settings(BaseSettings):
@@ -29,6 +42,11 @@ class Settings(BaseSettings):
     database_url: str | None = Field(
         None, validation_alias=AliasChoices("RESCHED_DATABASE_URL", "DATABASE_URL"),
         description="SQLAlchemy URL; default sqlite:///<data_dir>/resched.sqlite (WAL); postgresql+psycopg://... for PostgreSQL")
+    sqlite_synchronous: Literal["full", "normal"] = Field(
+        "full", description="SQLite PRAGMA synchronous (WAL): full survives power loss, normal only a process crash")
+    retention_days: float | None = Field(None, gt=0, description="delete requests and decisions older than this "
+                                         "many days, checked every retention_interval_s; unset keeps everything")
+    retention_interval_s: float = Field(3600.0, ge=1, description="period of the automatic retention run (s)")
     models_dir: Path = Field(REPO / "models", description="directory of the bundled ensemble (manifest + weights)")
     case: str = Field("beijing", description="bundled case name or path of a case file")
     horizon: int = Field(40, ge=4, le=200, description="N_p, services per platform in the MPC window")
@@ -46,18 +64,44 @@ class Settings(BaseSettings):
                                        "against capacity x units and the upstream boarding (passengers)")
 
     # --- the API
-    api_key: SecretStr | None = Field(None, description="when set, POST requires it in X-API-Key or Authorization: Bearer")
-    protect_reads: bool = Field(False, description="when set with api_key, GET endpoints other than health/metrics need it too")
+    api_key: SecretStr | None = Field(None, description="when set, every endpoint but /healthz, /readyz and /metrics "
+                                      f"requires it in X-API-Key or Authorization: Bearer; at least {API_KEY_MIN_LENGTH} characters")
+    protect_reads: bool = Field(True, description="with api_key: GET endpoints need the key too; false opens them "
+                                "(/healthz, /readyz, /metrics are always open)")
     max_body_bytes: int = Field(4_000_000, ge=1024, description="request bodies above this size are refused with 413")
-    max_concurrency: int = Field(2, ge=1, le=64, description="control calls at once; more get 429 at once")
+    max_concurrency: int = Field(2, ge=1, le=64, description="solver workers: control calls at once; more wait in "
+                                 "the admission queue")
+    queue_size: int = Field(64, ge=0, le=10_000, description="requests that may wait for a worker (FIFO); one more "
+                            "gets 429 at once")
+    queue_wait_s: float = Field(30.0, gt=0, le=3600, description="longest wait in the queue (s); then 429")
     migrate_on_startup: bool = Field(True, description="run Alembic migrations to head at start-up")
     warm_delay_s: float = Field(0.0, ge=0, le=600, description="wait before loading models (staged roll-outs, tests)")
     graceful_shutdown_s: float = Field(30.0, ge=0, description="time uvicorn gives in-flight requests on shutdown (s)")
+
+    # --- logs and build
+    log_format: Literal["text", "json"] = Field("text", description="log lines as text or one JSON object per line")
+    log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="level of the service's logs")
+    revision: str | None = Field(None, description="source revision in resched_build_info (the image sets it from "
+                                 "a build argument); default: git rev-parse HEAD of the checkout, else unknown")
 
     # --- drift monitor
     shadow_milp: bool = Field(False, description="solve the MILP in the background after each answer and export the gap")
     shadow_time_limit_s: float = Field(60.0, gt=0, le=3600, description="time limit of a shadow MILP (s)")
     shadow_mip_gap: float = Field(1e-3, gt=0, lt=1, description="mip_rel_gap of a shadow MILP")
+
+    @field_validator("api_key")
+    @classmethod
+    def _strong_key(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is None:
+            return v
+        key = v.get_secret_value()
+        if key == API_KEY_PLACEHOLDER:
+            raise ValueError(f"the placeholder {API_KEY_PLACEHOLDER!r} of .env.example; generate a key, e.g. "
+                             "python -c 'import secrets; print(secrets.token_urlsafe(32))'")
+        if len(key) < API_KEY_MIN_LENGTH:
+            raise ValueError(f"{len(key)} characters, at least {API_KEY_MIN_LENGTH} needed; generate one, e.g. "
+                             "python -c 'import secrets; print(secrets.token_urlsafe(32))'")
+        return v
 
     @model_validator(mode="after")
     def _budgets(self) -> Settings:
@@ -73,8 +117,35 @@ class Settings(BaseSettings):
         return f"sqlite:///{(self.data_dir / 'resched.sqlite').as_posix()}"
 
 
+def env_names() -> frozenset[str]:
+    """Every environment variable a setting reads (``RESCHED_<FIELD>`` and the aliases)."""
+    names = {ENV_PREFIX + name.upper() for name in Settings.model_fields}
+    for f in Settings.model_fields.values():
+        if isinstance(f.validation_alias, AliasChoices):
+            names |= {str(c).upper() for c in f.validation_alias.choices}
+    return frozenset(names)
+
+
+def unknown_variables(environ: Mapping[str, str]) -> list[str]:
+    """``RESCHED_*`` names of ``environ`` that are no setting, each with the closest valid one when there is one."""
+    valid = sorted(n for n in env_names() if n.startswith(ENV_PREFIX))
+    out = []
+    for name in sorted(environ):
+        upper = name.upper()
+        if not upper.startswith(ENV_PREFIX) or upper in valid or upper in NOT_SETTINGS \
+                or upper.startswith(NOT_SETTINGS_PREFIX):
+            continue
+        close = difflib.get_close_matches(upper, valid, n=1, cutoff=0.6)
+        out.append(f"{name}: not a setting" + (f"; did you mean {close[0]}?" if close else
+                                                 " (see docs/service.md, Settings)"))
+    return out
+
+
 def load_settings(**overrides) -> Settings:
-    """Read the environment (``overrides`` win); raise :class:`SettingsError` naming each bad variable."""
+    """Read the environment (``overrides`` win); raise :class:`SettingsError` naming each bad or unknown variable."""
+    unknown = unknown_variables(os.environ)
+    if unknown:
+        raise SettingsError("; ".join(unknown))
     try:
         return Settings(**overrides)
     except ValidationError as exc:

@@ -2,27 +2,35 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
+import logging
+import signal
 from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.responses import JSONResponse
 from starlette.middleware.gzip import GZipMiddleware
 
 from service.api import docs, problems
 from service.api.codec import state_to_body
+from service.api.deps import ReadAuth
 from service.api.middleware import BodyLimit
 from service.api.problems import MEDIA_TYPE
+from service.api.request_log import RequestLog
 from service.api.routes import router
 from service.api.runtime import Runtime
 from service.api.schemas import Problem, RescheduleDecisionResponse, RescheduleResponse
 from service.api.version import API_VERSION
 from service.control.predictor import Predictor
+from service.control.registry import ReloadBusy
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.settings import Settings, load_settings
 
+log = logging.getLogger("resched")
 DESCRIPTION = """Real-time train rescheduling (learning-based MPC). POST the network state every control step;
 the answer is the rescheduled window and the decision to apply now (`?view=decision`: the decision alone).
 Answers of 1 KB or more are gzip-compressed for clients that accept it. Errors are `application/problem+json`;
@@ -32,6 +40,26 @@ GZIP_MIN_BYTES = 1024
 # level 1 67 kB in 5 ms (one run on the shared 2-core VM, /tmp measurement in docs/service.md).
 GZIP_LEVEL = 6
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _on_sighup(rt: Runtime) -> bool:
+    """SIGHUP reloads the models (in a thread: loading and warming take seconds). Only where the loop runs in
+    the main thread (``resched serve``); elsewhere (an in-process test client) there is no handler."""
+    loop = asyncio.get_running_loop()
+
+    def reload() -> None:
+        def run() -> None:
+            try:
+                rt.reload()
+            except ReloadBusy:
+                log.warning("SIGHUP ignored: a model reload is already running")
+        loop.run_in_executor(None, run)
+
+    try:
+        loop.add_signal_handler(signal.SIGHUP, reload)
+    except (NotImplementedError, RuntimeError, ValueError):
+        return False
+    return True
 
 
 def create_app(settings: Settings | None = None, predictor: Predictor | None = None) -> FastAPI:
@@ -44,18 +72,29 @@ def create_app(settings: Settings | None = None, predictor: Predictor | None = N
         rt.migrate()
         app.state.runtime = rt
         rt.start()
+        hup = _on_sighup(rt)
         try:
             yield
         finally:
+            if hup:
+                asyncio.get_running_loop().remove_signal_handler(signal.SIGHUP)
             rt.close()
 
-    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan, docs_url=None,
-                  redoc_url=None)
+    # With a key and protected reads, the API document is a read like any other: served by routes that check it.
+    keyed_docs = settings.api_key is not None and settings.protect_reads
+    app = FastAPI(title="resched", version=API_VERSION, description=DESCRIPTION, lifespan=lifespan,
+                  openapi_url=None if keyed_docs else "/openapi.json", docs_url=None, redoc_url=None)
     problems.install(app)
     app.include_router(router)
-    docs.install(app)
+    if keyed_docs:
+        @app.get("/openapi.json", include_in_schema=False, dependencies=[ReadAuth])
+        def openapi_json() -> JSONResponse:
+            return JSONResponse(app.openapi())
+
+    docs.install(app, [ReadAuth] if keyed_docs else [])
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MIN_BYTES, compresslevel=GZIP_LEVEL)
+    app.add_middleware(RequestLog)  # added last: outermost, so its line also covers the 413s of BodyLimit
 
     def openapi():
         if app.openapi_schema is None:

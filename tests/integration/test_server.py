@@ -19,7 +19,7 @@ from service.network.loader import load_case
 
 HORIZON = 10
 APPLIED_TOL = 1e-5 + 10.0 ** -TIME_DECIMALS  # the checker's slack on a plant that applied the API's rounded times
-KEY = "integration-key"
+KEY = "integration-key-0123456789"
 GRACEFUL = (0, -15)  # uvicorn shuts down gracefully, then re-raises SIGTERM
 
 
@@ -80,8 +80,8 @@ def test_closed_loop_through_the_api(api):
     assert after[("resched_ready", ())] == 1
     assert after[("resched_model_loaded", (("version", "none"),))] == 1
     assert after[("resched_last_decision_timestamp_seconds", ())] > 0
-    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_count",
-                 "resched_shadow_gap_last"):
+    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_ratio_count",
+                 "resched_shadow_gap_last_ratio", "resched_in_flight", "resched_queue_depth"):
         assert (name, ()) in after
 
 
