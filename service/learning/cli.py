@@ -7,7 +7,10 @@ import json
 import sys
 from pathlib import Path
 
+from service.learning.dataset import DataSettings
+from service.learning.labeller import STARTS
 from service.learning.parallel import BACKENDS, make_executor
+from service.network.demand import SCALINGS
 
 DEFAULT_GRID = Path(__file__).parent / "grids" / "default.yaml"
 
@@ -21,13 +24,29 @@ def _parallel(p: argparse.ArgumentParser, workers: int = 1) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     ds = sub.add_parser("dataset", help="closed-loop training data (Alg. 1)")
     ds_sub = ds.add_subparsers(dest="dataset_command", required=True)
-    g = ds_sub.add_parser("generate", help="MILP-controlled episodes into resumable shards")
+    g = ds_sub.add_parser("generate", help="certified-label episodes into resumable shards")
+    d = DataSettings("beijing")
     g.add_argument("--case", default="beijing")
     g.add_argument("--episodes", type=int, required=True)
-    g.add_argument("--steps", type=int, default=30)
-    g.add_argument("--horizon", type=int, default=40)
-    g.add_argument("--time-limit", type=float, default=240.0, help="MILP time limit per step (s)")
-    g.add_argument("--mip-gap", type=float, default=1e-3)
+    g.add_argument("--steps", type=int, default=d.steps)
+    g.add_argument("--horizon", type=int, default=d.horizon)
+    g.add_argument("--time-limit", type=float, default=d.time_limit, help="MILP time limit per step (s)")
+    g.add_argument("--mip-gap", type=float, default=d.mip_gap, help="mip_rel_gap: where HiGHS stops")
+    g.add_argument("--mip-abs-gap", type=float, default=d.mip_abs_gap,
+                   help="mip_abs_gap in objective units (0: off); HiGHS stops at whichever gap is met first")
+    g.add_argument("--max-gap", type=float, default=d.max_gap,
+                   help="a step is a label when its certified relative gap is at most this (fraction)")
+    g.add_argument("--start", choices=STARTS, default=d.start,
+                   help="MIP start: the previous step's incumbent shifted by one service, the ensemble's plan, both")
+    g.add_argument("--models", default=d.models, help="the ensemble of --start ensemble/both")
+    g.add_argument("--demand", choices=SCALINGS, default=d.demand,
+                   help="per-line demand multipliers: nominal (the expected profile), constant or varying per episode")
+    g.add_argument("--demand-range", type=float, nargs=2, default=(d.demand_low, d.demand_high),
+                   metavar=("LOW", "HIGH"), help="range of the multipliers")
+    g.add_argument("--demand-step", type=int, default=d.demand_step, help="services between multiplier knots")
+    g.add_argument("--forecast", choices=("realised", "expected"), default=d.forecast,
+                   help="what the controller is told: the plant's realisation or the (scaled) expected rates")
+    g.add_argument("--log", type=Path, default=None, help="log file (default: <out>/generate.log)")
     g.add_argument("--segments", type=int, default=4, help="N_s, rate segments of the reduced state")
     g.add_argument("--segment-length", type=int, default=9, help="H, services per segment")
     g.add_argument("--seed", type=int, default=0, help="first episode seed; episode i uses seed + i")
@@ -42,6 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--state", choices=("reduced", "full"), default="reduced",
                    help="the learning state the networks read (full: method (V) of the evaluation)")
+    t.add_argument("--max-gap", type=float, default=None,
+                   help="train only on labels whose certified gap is at most this fraction (default: every label)")
     _parallel(t)
     t.set_defaults(func=run_train)
 
@@ -73,10 +94,19 @@ def _executor(args):
 
 
 def run_generate(args) -> int:
-    from service.learning.dataset import DataSettings, generate
+    import logging
+
+    from service.learning.dataset import generate
 
     settings = DataSettings(args.case, args.steps, args.horizon, args.time_limit, args.mip_gap, args.segments,
-                            args.segment_length)
+                            args.segment_length, args.mip_abs_gap, args.max_gap, args.start, args.models,
+                            args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast)
+    args.out.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(args.log or args.out / "generate.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(processName)s %(message)s"))
+    logger = logging.getLogger("resched.dataset")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
     manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args))
     print(json.dumps(manifest["counts"]))
     return 0
@@ -85,7 +115,7 @@ def run_generate(args) -> int:
 def run_train(args) -> int:
     from service.learning.train import sweep
 
-    for s in sweep(args.data, args.grid, args.out, _executor(args), state=args.state):
+    for s in sweep(args.data, args.grid, args.out, _executor(args), state=args.state, max_gap=args.max_gap):
         print(f"{s['name']:<32} epochs {s['epochs']:>4}  val {s['best_val_loss']:.4f}  "
               f"test acc {s['test_accuracy']:.3f}  {s['seconds']:.0f} s")
     return 0

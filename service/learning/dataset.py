@@ -1,22 +1,35 @@
-"""Closed-loop data acquisition (Alg. 1): MILP-controlled episodes, one resumable shard per episode.
+"""Closed-loop data acquisition (Alg. 1): certified-label episodes, one resumable shard per episode.
 
 A dataset directory holds ``dataset.json`` (case digest, settings, per-shard counts) and
-``episode_<seed>.npz`` shards. Each shard has one row per step:
+``episode_<seed>.npz`` shards. A shard of this format (``resched-dataset/2``) has one row per step:
 
-    full ``[S, D_full]``, reduced ``[S, D_red]`` float32    learning states (:mod:`service.learning.reduction`)
-    labels ``[S, M, K]`` int16                             classes of the free services (-1 unless labelled)
-    labelled ``[S]`` bool                                  optimal MILP (time-limited and failed solves are not)
-    status ``[S]`` str, gap, objective, solve_time, stage_cost ``[S]`` float, s0 ``[S]`` int
-    aborted ``[]`` str                                     why the episode stopped early ("" if it did not)
+    full ``[S, D_full]``, reduced ``[S, D_red]`` float16      learning states (:mod:`service.learning.reduction`)
+    labels ``[S, M, K]`` int8                                the incumbent's classes (-1 without an incumbent)
+    labelled ``[S]`` bool                                    certified gap <= ``max_gap`` when generated
+    status ``[S]`` str, objective, bound ``[S]`` float64      the certificate (:mod:`service.learning.certificate`)
+    gap ``[S]`` float32                                      certified relative gap (inf without an incumbent)
+    start ``[S]`` str                                        where the MIP start came from
+    solve_time, cpu, stage_cost ``[S]`` float32, s0 ``[S]`` int16
+    multiplier ``[S, M]`` float32                            demand multipliers at s0 (1 for nominal demand)
+    scaling_knots ``[M, n]`` float32, scaling_step ``[]``     the episode's multiplier curve (DemandScaling)
+    aborted ``[]`` str                                       why the episode stopped early ("" if it did not)
 
-Rows are a pure function of (case, seed, settings), so a rerun skips shards that exist and gives the same
-records; a settings change is refused rather than mixed into one dataset.
+Features are stored as float16 (relative error <= 5e-4, well inside what the min-max normalisation and the
+networks resolve; ``load_records`` returns float32). Shards of format ``resched-dataset/1`` (the committed
+``datasets/beijing*``) load as legacy: their labelled rows are optimal solves at mip_rel_gap 1e-3 whose
+``gap`` column is HiGHS' own certified gap, so the same gap filter applies to them.
+
+A rerun skips shards that exist; a settings change is refused rather than mixed into one dataset. Shards
+are a function of (case, seed, settings) up to the time limits: a time-limited solve may stop elsewhere on
+another run, so resuming never recomputes a finished shard.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -25,15 +38,21 @@ from pathlib import Path
 
 import numpy as np
 
+from service.learning.certificate import bucket, certify
+from service.learning.labeller import CertifiedLabeller, LabelSettings
 from service.learning.labels import encode
 from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import ReductionSpec, state_vector
-from service.mpc.episode import EpisodeSpec, episode, milp_controller
+from service.mpc.episode import EpisodeSpec, episode
 from service.mpc.results import Status
 from service.network.case import load_case
+from service.network.demand import draw_scaling
 
 MANIFEST = "dataset.json"
-FORMAT = "resched-dataset/1"
+FORMAT = "resched-dataset/2"
+LEGACY = ("resched-dataset/1",)
+BIN = 20  # services per s0 bin of the manifest
+log = logging.getLogger("resched.dataset")
 
 
 @dataclass(frozen=True)
@@ -43,57 +62,104 @@ class DataSettings:
     case: str
     steps: int = 30
     horizon: int = 40
-    time_limit: float = 240.0
-    mip_gap: float = 1e-3
+    time_limit: float = 30.0  # s per MILP
+    mip_gap: float = 1e-3  # mip_rel_gap: where HiGHS stops
     segments: int = 4
     segment_length: int = 9
+    mip_abs_gap: float = 0.0  # objective units; 0 = off
+    max_gap: float = 5e-3  # certified gap of a label
+    start: str = "previous"  # MIP start (service.learning.labeller.STARTS)
+    models: str = "models"  # the ensemble of start "ensemble"/"both"
+    demand: str = "varying"  # nominal | constant | varying (service.network.demand.draw_scaling)
+    demand_low: float = 0.6
+    demand_high: float = 1.6
+    demand_step: int = 40  # services between the knots of a varying multiplier
+    forecast: str = "realised"  # or "expected": the controller sees the (scaled) expected rates
 
     @property
     def reduction(self) -> ReductionSpec:
         return ReductionSpec(self.segments, self.segment_length)
+
+    @property
+    def labelling(self) -> LabelSettings:
+        return LabelSettings(self.time_limit, self.mip_gap, self.mip_abs_gap, self.max_gap, self.start, self.models)
 
 
 def shard_name(seed: int) -> str:
     return f"episode_{seed:06d}.npz"
 
 
+def s0_bin(s0: int) -> str:
+    lo = BIN * (int(s0) // BIN)
+    return f"{lo}-{lo + BIN - 1}"
+
+
 def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
-    """One MILP-controlled episode as arrays (runs in a worker)."""
+    """One certified-label episode as arrays (runs in a worker)."""
     settings, seed = job
     net = load_case(settings.case)
+    scaling = draw_scaling(net, seed, settings.demand_low, settings.demand_high, settings.demand,
+                           settings.demand_step)
+    labeller = CertifiedLabeller(net, settings.labelling)
+    M, K = len(net.lines), settings.horizon - 2
     rows = []
 
     def on_step(rec):
-        r = rec.outcome.result
-        ok = rec.outcome.source == "milp" and r.status == Status.OPTIMAL
-        labels = encode(net, r.integers) if ok else None
+        milp = rec.outcome.source == "milp"
+        cert = certify(labeller.milp)
+        labels = encode(net, rec.outcome.result.integers) if milp else np.full((M, K), -1)
         rows.append((state_vector(net, rec.state, "full"), state_vector(net, rec.state, "reduced", settings.reduction),
-                     labels, ok, r.status.value if rec.outcome.source == "milp" else Status.INFEASIBLE.value,
-                     np.nan if r.mip_gap is None else r.mip_gap, r.objective, r.solve_time, rec.stage_cost, rec.s0))
+                     labels, milp and cert.labels(settings.max_gap), cert.status.value, cert.objective, cert.bound,
+                     cert.gap, labeller.start_source, labeller.milp.solve_time, rec.outcome.cpu, rec.stage_cost,
+                     rec.s0, scaling.at(net, rec.s0)))
+        log.info("seed %d s0 %d: %s gap %.3g %% start %s cpu %.1f s", seed, rec.s0, cert.status.value,
+                 100 * cert.gap, labeller.start_source, rec.outcome.cpu)
 
-    controller = milp_controller(net, settings.time_limit, settings.mip_gap, threads=1)
     aborted = ""
     try:
-        episode(net, controller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, on_step=on_step)
+        episode(net, labeller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon,
+                settings.forecast, on_step=on_step, scaling=scaling)
     except RuntimeError as exc:  # even the fallback LP is infeasible: keep the steps so far, say why
         aborted = str(exc)
-    M, K = len(net.lines), settings.horizon - 2
+    head = {"seed": np.array(seed), "scaling_knots": scaling.knots.astype(np.float32),
+            "scaling_step": np.array(scaling.step), "aborted": np.array(aborted)}
     if not rows:
-        return {"seed": np.array(seed), "aborted": np.array(aborted)}
-    full, red, lab, ok, status, gap, obj, t, cost, s0 = zip(*rows)
-    labels = np.stack([x if x is not None else np.full((M, K), -1) for x in lab]).astype(np.int16)
-    return {"seed": np.array(seed), "full": np.stack(full), "reduced": np.stack(red), "labels": labels,
-            "labelled": np.array(ok), "status": np.array(status), "gap": np.array(gap, dtype=float),
-            "objective": np.array(obj, dtype=float), "solve_time": np.array(t, dtype=float),
-            "stage_cost": np.array(cost, dtype=float), "s0": np.array(s0, dtype=int), "aborted": np.array(aborted)}
+        return head
+    full, red, lab, ok, status, obj, bound, gap, start, t, cpu, cost, s0, mult = zip(*rows)
+    return head | {
+        "full": np.stack(full).astype(np.float16), "reduced": np.stack(red).astype(np.float16),
+        "labels": np.stack(lab).astype(np.int8), "labelled": np.array(ok), "status": np.array(status),
+        "objective": np.array(obj, dtype=float), "bound": np.array(bound, dtype=float),
+        "gap": np.array(gap, dtype=np.float32), "start": np.array(start), "solve_time": np.array(t, np.float32),
+        "cpu": np.array(cpu, np.float32), "stage_cost": np.array(cost, np.float32),
+        "s0": np.array(s0, dtype=np.int16), "multiplier": np.stack(mult).astype(np.float32)}
 
 
 def _counts(arrays: dict) -> dict:
     status = arrays.get("status", np.array([], dtype=str))
-    return {"steps": int(len(status)), "labelled": int(np.sum(arrays.get("labelled", 0))),
+    labelled = np.asarray(arrays.get("labelled", np.zeros(0, bool)), bool)
+    s0 = np.asarray(arrays.get("s0", np.zeros(0, int)))
+    gap = np.asarray(arrays.get("gap", np.zeros(0)), float)
+    bins: dict[str, list[int]] = {}
+    for s, ok in zip(s0, labelled):
+        b = bins.setdefault(s0_bin(s), [0, 0])
+        b[0], b[1] = b[0] + 1, b[1] + int(ok)
+    gaps: dict[str, int] = {}
+    for g in gap[labelled]:
+        gaps[bucket(float(g))] = gaps.get(bucket(float(g)), 0) + 1
+    return {"steps": int(len(status)), "labelled": int(labelled.sum()),
             "infeasible": int(np.sum(status == Status.INFEASIBLE.value)),
             "time_limit": int(np.sum(status == Status.TIME_LIMIT.value)),
-            "solve_time": float(np.sum(arrays.get("solve_time", 0.0))), "aborted": bool(str(arrays.get("aborted", "")))}
+            "solve_time": float(np.sum(arrays.get("solve_time", 0.0))), "cpu": float(np.sum(arrays.get("cpu", 0.0))),
+            "aborted": bool(str(arrays.get("aborted", ""))),
+            "by_s0_bin": {k: {"visited": v[0], "labelled": v[1]} for k, v in sorted(bins.items(), key=_bin_key)},
+            "by_gap": gaps,
+            "demand": {"knots": np.round(np.asarray(arrays.get("scaling_knots", []), dtype=float), 4).tolist(),
+                       "step": int(arrays.get("scaling_step", 0))}}
+
+
+def _bin_key(item) -> int:
+    return int(item[0].split("-")[0])
 
 
 def _write_shard(path: Path, arrays: dict) -> str:
@@ -116,28 +182,35 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
 
     net = load_case(settings.case)
     settings.reduction.check(settings.horizon)
+    settings.labelling  # validates the start
     out.mkdir(parents=True, exist_ok=True)
     path = out / MANIFEST
     manifest = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
                 "shards": {}}
     if path.exists():
         old = json.loads(path.read_text())
+        if old.get("format") != FORMAT:
+            raise ValueError(f"{path}: format {old.get('format')!r}; this version writes {FORMAT!r} and only reads "
+                             f"the old one; generate into a new --out directory")
         if old.get("case_digest") != net.digest or old.get("settings") != asdict(settings):
             raise ValueError(f"{path}: made with other settings or another case ({old.get('settings')}); "
                              f"use a new --out directory")
         manifest["shards"] = old["shards"]
     seeds = [s for s in range(seed, seed + episodes)
              if not (shard_name(s) in manifest["shards"] and (out / shard_name(s)).exists())]
+    log.info("%s: %d of %d episodes to generate", out, len(seeds), episodes)
     executor = executor or LocalExecutor(1)
     t0, labelled = time.perf_counter(), 0
     bar = tqdm(total=len(seeds), desc="episodes", unit="ep", disable=not progress)
     for _, arrays in executor.run(run_episode, [(settings, s) for s in seeds]):
         s = int(arrays["seed"])
         digest = _write_shard(out / shard_name(s), arrays)
-        manifest["shards"][shard_name(s)] = {"seed": s, "sha256": digest} | _counts(arrays)
+        counts = _counts(arrays)
+        manifest["shards"][shard_name(s)] = {"seed": s, "sha256": digest} | counts
         manifest["counts"] = totals(manifest)
         _write_manifest(out, manifest)
-        labelled += _counts(arrays)["labelled"]
+        labelled += counts["labelled"]
+        log.info("%s: %d steps, %d labelled", shard_name(s), counts["steps"], counts["labelled"])
         bar.set_postfix(labels_per_min=f"{60 * labelled / max(time.perf_counter() - t0, 1e-9):.0f}")
         bar.update(1)
     bar.close()
@@ -147,35 +220,65 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
 
 
 def totals(manifest: dict) -> dict:
-    keys = ("steps", "labelled", "infeasible", "time_limit", "solve_time", "aborted")
-    t = {k: sum(sh.get(k, 0) for sh in manifest["shards"].values()) for k in keys}
-    return {"episodes": len(manifest["shards"])} | t
+    """Counts over all shards; ``by_s0_bin`` and ``by_gap`` only over shards that have them (format 2)."""
+    keys = ("steps", "labelled", "infeasible", "time_limit", "solve_time", "cpu", "aborted")
+    shards = manifest["shards"].values()
+    t = {k: sum(sh.get(k, 0) for sh in shards) for k in keys}
+    bins: dict[str, dict[str, int]] = {}
+    gaps: dict[str, int] = {}
+    for sh in shards:
+        for k, v in sh.get("by_s0_bin", {}).items():
+            b = bins.setdefault(k, {"visited": 0, "labelled": 0})
+            b["visited"], b["labelled"] = b["visited"] + v["visited"], b["labelled"] + v["labelled"]
+        for k, n in sh.get("by_gap", {}).items():
+            gaps[k] = gaps.get(k, 0) + n
+    return {"episodes": len(manifest["shards"])} | t | {
+        "by_s0_bin": dict(sorted(bins.items(), key=_bin_key)), "by_gap": gaps}
 
 
-def load_records(directories: Path | Sequence[Path], kind: str = "reduced") -> dict[str, np.ndarray]:
-    """The labelled records of one or more datasets: ``x [R, D]``, ``y [R, M, K]``, ``episode [R]`` (seed), ``s0 [R]``.
+def _keep(z, max_gap: float | None) -> np.ndarray:
+    """Rows that are labels: labelled when generated, and within ``max_gap`` (a fraction) if given."""
+    keep = np.asarray(z["labelled"], bool)
+    if max_gap is not None:
+        gap = np.asarray(z["gap"], float)
+        keep = keep & (np.nan_to_num(gap, nan=math.inf) <= max_gap)
+    return keep
 
-    Datasets may differ in how they were solved (e.g. the MILP time limit: only optimal solves are labelled
-    either way), but not in what a record means: case, horizon and reduction must agree, and no episode seed
-    may appear twice (the train/val/test split is by seed). ``manifest`` is the merged manifest; its shard
-    names carry the dataset's folder name when there are several.
+
+def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
+                 max_gap: float | None = None) -> dict[str, np.ndarray]:
+    """The labelled records of one or more datasets: ``x [R, D]`` float32, ``y [R, M, K]``, ``episode [R]`` (seed),
+    ``s0 [R]``, ``gap [R]`` (certified, a fraction).
+
+    ``max_gap`` drops labels whose certified gap is larger (the training setting ``--max-gap``); None keeps
+    every row labelled at generation. Legacy shards (format 1) hold optimal solves only, with HiGHS' gap.
+    Datasets may differ in how they were solved (time limit, gaps, MIP start, demand), but not in what a
+    record means: case, horizon and reduction must agree, and no episode seed may appear twice (the
+    train/val/test split is by seed). ``manifest`` is the merged manifest; its shard names carry the
+    dataset's folder name when there are several.
     """
     dirs = [Path(directories)] if isinstance(directories, (str, Path)) else [Path(d) for d in directories]
     manifests = [json.loads((d / MANIFEST).read_text()) for d in dirs]
+    for d, man in zip(dirs, manifests):
+        if man.get("format") not in (FORMAT, *LEGACY):
+            raise ValueError(f"{d / MANIFEST}: format {man.get('format')!r}; this version reads {FORMAT!r} and the "
+                             f"legacy {LEGACY}")
     merged = _merge(dirs, manifests)
-    xs, ys, eps, s0s = [], [], [], []
+    xs, ys, eps, s0s, gaps = [], [], [], [], []
     for d, man in zip(dirs, manifests):
         for name in sorted(man["shards"]):
             with np.load(d / name) as z:
                 if "labelled" not in z:
                     continue
-                keep = z["labelled"]
-                xs.append(z[kind][keep]), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                keep = _keep(z, max_gap)
+                xs.append(z[kind][keep].astype(np.float32)), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                gaps.append(np.asarray(z["gap"], float)[keep])
                 eps.append(np.full(int(keep.sum()), int(z["seed"])))
-    if not xs:
-        raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records")
+    if not xs or not sum(len(x) for x in xs):
+        raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records"
+                         + (f" with a certified gap <= {100 * max_gap:g} %" if max_gap is not None else ""))
     return {"x": np.concatenate(xs), "y": np.concatenate(ys).astype(np.int64), "episode": np.concatenate(eps),
-            "s0": np.concatenate(s0s), "manifest": merged}
+            "s0": np.concatenate(s0s).astype(int), "gap": np.concatenate(gaps), "manifest": merged}
 
 
 MEANING = ("case", "horizon", "segments", "segment_length")  # settings that change what a record is

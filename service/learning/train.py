@@ -77,19 +77,21 @@ def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED
     return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
 
 
-def prepare(data: Path | Sequence[Path], out: Path, state: str = "reduced") -> dict:
+def prepare(data: Path | Sequence[Path], out: Path, state: str = "reduced", max_gap: float | None = None) -> dict:
     """Split, fit the normaliser on the training split and write the shared inputs of all runs.
 
-    ``data`` is one dataset directory or several (see :func:`load_records`).
+    ``data`` is one dataset directory or several (see :func:`load_records`); ``max_gap`` keeps only labels
+    whose certified gap is at most that fraction (None: every row labelled at generation).
 
     An existing preparation of the same data is kept; one of other data is refused while runs exist,
     because those runs were trained on its split and normalisation.
     """
-    rec = load_records(data, state)
+    rec = load_records(data, state, max_gap)
     man = rec["manifest"]
     if (out / "prepared.json").exists():
         old = json.loads((out / "prepared.json").read_text())
-        if old["dataset"]["hash"] == dataset_hash(man) and old.get("state", "reduced") == state:
+        if (old["dataset"]["hash"] == dataset_hash(man) and old.get("state", "reduced") == state
+                and old["dataset"].get("max_gap") == max_gap):
             return old
         if any((out / "runs").glob("*/config.json")):
             raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
@@ -111,6 +113,7 @@ def prepare(data: Path | Sequence[Path], out: Path, state: str = "reduced") -> d
             "split": {k: v.tolist() for k, v in splits.items()},
             "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
             "dataset": {"path": _names(data), "hash": dataset_hash(man), "labelled": int(len(part)),
+                        "max_gap": max_gap, "gap_max_seen": float(np.max(rec["gap"])),
                         "counts": man.get("counts", {})}}
     if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
@@ -205,11 +208,11 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
 
 def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
-          state: str = "reduced") -> list[dict]:
+          state: str = "reduced", max_gap: float | None = None) -> list[dict]:
     """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
     from tqdm import tqdm
 
-    prepare(data, out, state)
+    prepare(data, out, state, max_gap)
     configs = read_grid(grid)
     todo = [c for c in configs if not (out / "runs" / c.name / "config.json").exists()]
     executor = executor or LocalExecutor(1)

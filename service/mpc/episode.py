@@ -20,7 +20,7 @@ from service.mpc.results import MpcResult
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision, MpcState
 from service.network.case import Network
-from service.network.demand import Demand, expected_rates, poisson_scenario
+from service.network.demand import Demand, DemandScaling, expected_rates, poisson_scenario, scaled
 
 
 @dataclass(frozen=True)
@@ -110,13 +110,17 @@ def fallback(network: Network, state: MpcState) -> MpcResult:
     return res
 
 
-def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised") -> tuple[Demand, Demand]:
+def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised",
+             scaling: DemandScaling | None = None) -> tuple[Demand, Demand]:
     """The plant's demand and the forecast handed to the controller.
 
     ``forecast="realised"`` gives the controller the plant's own Poisson realisation (as in the paper);
-    ``"expected"`` gives it the expected rates while the plant samples.
+    ``"expected"`` gives it the expected rates while the plant samples. ``scaling`` (per-line demand
+    multipliers) scales the expected rates first, so it reaches both; None keeps the case's expected profile.
     """
     expected = expected_rates(network)
+    if scaling is not None:
+        expected = scaled(expected, network, scaling)
     realised = poisson_scenario(network, expected, spec.seed)
     if forecast == "realised":
         return realised, realised
@@ -132,9 +136,10 @@ def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
 
 
 def episode(network: Network, controller: Controller, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
-            forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None) -> Episode:
+            forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None,
+            scaling: DemandScaling | None = None) -> Episode:
     """Run a whole episode and keep the plant (for checks and diagrams)."""
-    realised, predicted = scenario(network, spec, forecast)
+    realised, predicted = scenario(network, spec, forecast, scaling)
     plant = Plant(network, realised, spec.s0, spec.depot)
     ep = Episode(spec, plant)
     for rec in _loop(network, plant, controller, steps, horizon, predicted):

@@ -71,8 +71,13 @@ class HighsModel:
 
     # ------------------------------------------------------------------------------------------ solves
 
-    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None) -> MpcResult:
-        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start)."""
+    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
+                   mip_abs_gap: float = 0.0) -> MpcResult:
+        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
+
+        HiGHS stops at whichever of ``mip_rel_gap`` and ``mip_abs_gap`` (objective units) is met first; 0 leaves
+        the absolute one off (HiGHS' own default is 1e-6).
+        """
         if self.mode != "milp":
             raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
@@ -81,6 +86,7 @@ class HighsModel:
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
+        h.setOptionValue("mip_abs_gap", float(mip_abs_gap) if mip_abs_gap > 0 else 1e-6)
         return self._run(milp=True)
 
     def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
@@ -125,10 +131,11 @@ class HighsModel:
         iterations = int(info.simplex_iteration_count)
         gap = float(info.mip_gap) if milp else None
         nodes = int(info.mip_node_count) if milp else None
+        bound = float(info.mip_dual_bound) if milp else None
         if not status.feasible:
-            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
+            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes, dual_bound=bound)
         x = np.asarray(h.getSolution().col_value)
         lines, found = schedule(self.problem, x)
         ints = integers if integers is not None else found
         return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
-                         primal=x)
+                         dual_bound=bound, primal=x)

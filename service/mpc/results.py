@@ -61,6 +61,7 @@ class MpcResult:
     iterations: int  # simplex iterations (LP) or LP iterations over the tree (MILP)
     mip_gap: float | None = None  # relative gap reported by HiGHS (MILP only)
     nodes: int | None = None
+    dual_bound: float | None = None  # proven lower bound on the MILP objective (MILP only; -inf if none)
     build_time: float = 0.0  # s, problem assembly in numpy
     primal: np.ndarray | None = None  # column values in the Problem's layout: a start point for the NLP
 

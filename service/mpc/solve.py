@@ -20,13 +20,14 @@ def _build(network: Network, state: MpcState) -> tuple[Problem, float]:
 
 
 def solve_milp(network: Network, state: MpcState, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
-               threads: int = 1, start: Integers | None = None) -> MpcResult:
+               threads: int = 1, start: Integers | None = None, mip_abs_gap: float = 0.0) -> MpcResult:
     """Solve the MILP of ``state``; an infeasible state is a result with status ``infeasible``.
 
-    ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start.
+    ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start; ``mip_abs_gap`` (objective
+    units, 0 = off) stops the search beside ``mip_rel_gap``.
     """
     problem, build = _build(network, state)
-    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start)
+    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start, mip_abs_gap)
     return replace(res, build_time=build)
 
 

@@ -102,3 +102,50 @@ def poisson_scenario(network: Network, expected: Demand, seed: int) -> Demand:
         length = np.diff(np.concatenate([np.zeros((r.shape[0], 1)), dep], axis=1), axis=1)
         out.append(rng.poisson(r * length) / length)
     return Demand(tuple(out))
+
+
+@dataclass(frozen=True)
+class DemandScaling:
+    """Per-line demand multipliers: ``knots[line, i]`` at services ``i * step`` (linear in between, flat past the
+    last knot). One knot per line is a constant multiplier; several make it vary slowly over the day."""
+
+    knots: np.ndarray  # [M, n]
+    step: int  # services between knots
+
+    def curve(self, network: Network) -> tuple[np.ndarray, ...]:
+        """Multiplier per line and global service ``j = 0..J`` (the axis of :class:`Demand`)."""
+        j = np.arange(network.timetable.services + 1)
+        at = np.arange(self.knots.shape[1]) * self.step
+        return tuple(np.interp(j, at, k) for k in self.knots)
+
+    def at(self, network: Network, s0: int) -> np.ndarray:
+        """The multipliers ``[M]`` at platform 0's window start ``s0`` (what a shard row stores)."""
+        return np.array([c[min(s0, len(c) - 1)] for c in self.curve(network)])
+
+
+SCALINGS = ("nominal", "constant", "varying")
+
+
+def draw_scaling(network: Network, seed: int, low: float, high: float, mode: str = "varying",
+                 step: int = 40) -> DemandScaling:
+    """Multipliers drawn uniformly in ``[low, high]`` per line (and per knot when ``mode="varying"``).
+
+    A pure function of ``seed`` (a stream of its own, so the Poisson draws of the same seed do not move);
+    ``"nominal"`` is 1 everywhere: the expected profile of the case.
+    """
+    if mode not in SCALINGS:
+        raise ValueError(f"demand scaling: bad value {mode!r} (expected one of {SCALINGS})")
+    if not 0 < low <= high:
+        raise ValueError(f"demand range: bad value [{low}, {high}] (expected 0 < low <= high)")
+    M = len(network.lines)
+    if mode == "nominal":
+        return DemandScaling(np.ones((M, 1)), step)
+    n = 1 if mode == "constant" else -(-(network.timetable.services + 1) // step) + 1
+    rng = np.random.default_rng([seed, 0xD3A4D])
+    return DemandScaling(rng.uniform(low, high, size=(M, n)), step)
+
+
+def scaled(demand: Demand, network: Network, scaling: DemandScaling) -> Demand:
+    """``demand`` with each line's rates multiplied by its curve (applied to the expected rates, before the
+    Poisson draw, so plant and forecast see the same demand level)."""
+    return Demand(tuple(r * c[None, : r.shape[1]] for r, c in zip(demand.rates, scaling.curve(network))))

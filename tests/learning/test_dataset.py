@@ -66,3 +66,60 @@ def test_combining_refuses_repeated_seeds_and_other_reductions(tmp_path, tiny_da
     generate(coarse, replace(TINY, segments=1), episodes=1, seed=50, progress=False)
     with pytest.raises(ValueError, match="settings.segments"):
         load_records([tiny_data, coarse])
+
+
+def test_interrupted_generation_resumes(tmp_path, monkeypatch):
+    real = dataset.run_episode
+
+    def dies_on_seed_1(job):
+        if job[1] == 1:
+            raise KeyboardInterrupt  # the process stopped while the second episode ran
+        return real(job)
+
+    monkeypatch.setattr(dataset, "run_episode", dies_on_seed_1)
+    with pytest.raises(KeyboardInterrupt):
+        generate(tmp_path, TINY, episodes=3, seed=0, progress=False)
+    man = json.loads((tmp_path / dataset.MANIFEST).read_text())
+    assert list(man["shards"]) == [shard_name(0)] and not (tmp_path / shard_name(1)).exists()
+    monkeypatch.setattr(dataset, "run_episode", real)
+    man = generate(tmp_path, TINY, episodes=3, seed=0, progress=False)
+    assert man["counts"]["episodes"] == 3 and sorted(man["shards"]) == [shard_name(s) for s in range(3)]
+
+
+def test_shards_store_certificates_and_demand(tiny_data, tiny):
+    from service.network.demand import draw_scaling
+
+    man = json.loads((tiny_data / dataset.MANIFEST).read_text())
+    c = man["counts"]
+    assert sum(b["visited"] for b in c["by_s0_bin"].values()) == c["steps"]
+    assert sum(b["labelled"] for b in c["by_s0_bin"].values()) == sum(c["by_gap"].values()) == c["labelled"]
+    z = _rows(tiny_data, 2)
+    ok = z["labelled"]
+    assert (z["bound"][ok] <= z["objective"][ok]).all() and (z["gap"][ok] <= TINY.max_gap).all()
+    assert z["full"].dtype == np.float16 and z["labels"].dtype == np.int8
+    scaling = draw_scaling(tiny, 2, TINY.demand_low, TINY.demand_high, TINY.demand, TINY.demand_step)
+    assert np.allclose(z["scaling_knots"], scaling.knots)
+    assert np.allclose(z["multiplier"], [scaling.at(tiny, s) for s in z["s0"]])
+    assert man["shards"][shard_name(2)]["demand"]["knots"] == np.round(scaling.knots, 4).tolist()
+
+
+def test_training_may_filter_by_certified_gap(tiny_data):
+    rec = load_records(tiny_data)
+    tight = load_records(tiny_data, max_gap=float(np.median(rec["gap"])))
+    assert 0 < len(tight["x"]) <= len(rec["x"]) and (tight["gap"] <= np.median(rec["gap"])).all()
+
+
+def test_legacy_datasets_load_and_are_not_extended(tmp_path):
+    from pathlib import Path
+
+    legacy = Path(__file__).parents[2] / "datasets" / "beijing"
+    rec = load_records(legacy)
+    man = json.loads((legacy / dataset.MANIFEST).read_text())
+    assert man["format"] == "resched-dataset/1" and len(rec["x"]) == man["counts"]["labelled"]
+    assert (rec["gap"] <= 1e-3).all()  # optimal at mip_rel_gap 1e-3: HiGHS' gap is their certificate
+    assert len(load_records(legacy, max_gap=1e-4)["x"]) < len(rec["x"])
+    copy = tmp_path / "old"
+    copy.mkdir()
+    (copy / dataset.MANIFEST).write_text(json.dumps(man))
+    with pytest.raises(ValueError, match="only reads the old one; generate into a new --out"):
+        generate(copy, dataset.DataSettings("beijing"), episodes=1, progress=False)

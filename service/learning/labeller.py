@@ -1,0 +1,114 @@
+"""The certified labeller: the MILP controller of data generation, with a MIP start and a certificate per step.
+
+Each step solves the state's MILP with a time limit, stopping at ``mip_rel_gap`` or ``mip_abs_gap``, whichever
+comes first. HiGHS gets a MIP start: the previous step's incumbent shifted by one service (consecutive states
+of an episode share all but one free service) and/or the bundled ensemble's plan, whichever the LP rates
+lower. The incumbent is applied to the plant however the solve ended. It becomes a label when its certified
+gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
+minimum-units fallback drives the plant and the step has no label.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from service.learning.labels import decode, encode
+from service.mpc.episode import Controller, fallback, timed
+from service.mpc.results import MpcResult
+from service.mpc.solve import LpSession, solve_milp
+from service.mpc.state import Integers, MpcState
+from service.network.case import Network
+
+STARTS = ("none", "previous", "ensemble", "both")
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """How one state is labelled (defaults: the measured choice, docs/learning.md "Certified labels")."""
+
+    time_limit: float = 30.0  # s per MILP
+    mip_rel_gap: float = 1e-3
+    mip_abs_gap: float = 0.0  # objective units; 0 = off (HiGHS' 1e-6)
+    max_gap: float = 5e-3  # certified gap of a label
+    start: str = "previous"  # MIP start: one of STARTS
+    models: str = "models"  # the ensemble for start "ensemble"/"both"
+
+    def __post_init__(self):
+        if self.start not in STARTS:
+            raise ValueError(f"start: bad value {self.start!r} (expected one of {STARTS})")
+
+
+def shift(network: Network, integers: Integers) -> Integers:
+    """The integers of the next window: free service ``f + 1`` becomes ``f``, the last one is repeated.
+
+    Goes through the classes so the result always satisfies the presolve rules (:func:`labels.decode`).
+    """
+    c = encode(network, integers)
+    return decode(network, np.concatenate([c[:, 1:], c[:, -1:]], axis=1))
+
+
+@lru_cache(maxsize=2)
+def _predictor(models: str, network: Network):
+    """The bundled ensemble behind the service's controller, loaded once per worker process."""
+    from service.control.controller import ControlConfig
+    from service.control.controller import Controller as ServiceController
+    from service.control.ensemble import load_predictor
+
+    return ServiceController(network, load_predictor(Path(models), network), ControlConfig(budget_s=5.0))
+
+
+class CertifiedLabeller:
+    """A closed-loop controller (``state -> ControlOutcome``) that keeps its last MILP result in ``milp``."""
+
+    def __init__(self, network: Network, settings: LabelSettings = LabelSettings(), threads: int = 1):
+        self.network = network
+        self.settings = settings
+        self.threads = threads
+        self.previous: tuple[int, Integers] | None = None  # (s0, incumbent) of the last step
+        self.milp: MpcResult | None = None
+        self.start_source = "none"  # where the last MIP start came from
+        self.control: Controller = timed(self._control)
+
+    def __call__(self, state: MpcState):
+        return self.control(state)
+
+    def starts(self, state: MpcState) -> list[tuple[str, Integers]]:
+        s, out = self.settings.start, []
+        if s in ("previous", "both") and self.previous is not None and self.previous[0] + 1 == state.s0:
+            out.append(("previous", shift(self.network, self.previous[1])))
+        if s in ("ensemble", "both"):
+            res = _predictor(self.settings.models, self.network).decide(state, record=False)
+            if res.result is not None and res.result.integers is not None:
+                out.append(("ensemble", res.result.integers))
+        return out
+
+    def _start(self, state: MpcState) -> Integers | None:
+        """The lowest-LP-objective candidate start (one LP each; an infeasible candidate is dropped)."""
+        cands = self.starts(state)
+        if len(cands) <= 1:
+            self.start_source = cands[0][0] if cands else "none"
+            return cands[0][1] if cands else None
+        session = LpSession(self.network, state, self.threads)
+        best = None
+        for name, ints in cands:
+            r = session.solve(ints, 10.0)
+            if r.status.feasible and (best is None or r.objective < best[0]):
+                best = (r.objective, name, ints)
+        self.start_source = best[1] if best else "none"
+        return best[2] if best else None
+
+    def _control(self, state: MpcState):
+        st = self.settings
+        res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, self._start(state),
+                         st.mip_abs_gap)
+        self.milp = res
+        if not res.status.feasible:
+            self.previous = None
+            fb = fallback(self.network, state)
+            return fb.decision(), "fallback:keep_order", fb
+        self.previous = (state.s0, res.integers)
+        return res.decision(), "milp", res
