@@ -11,7 +11,6 @@ minimum-units fallback drives the plant and the step has no label.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -51,14 +50,19 @@ def shift(network: Network, integers: Integers) -> Integers:
     return decode(network, np.concatenate([c[:, 1:], c[:, -1:]], axis=1))
 
 
-@lru_cache(maxsize=2)
+_PREDICTORS: dict[tuple[str, str], object] = {}
+
+
 def _predictor(models: str, network: Network):
-    """The bundled ensemble behind the service's controller, loaded once per worker process."""
+    """The bundled ensemble behind the service's controller (ensemble -> LP check), loaded once per process."""
     from service.control.controller import ControlConfig
     from service.control.controller import Controller as ServiceController
-    from service.control.ensemble import load_predictor
+    from service.control.registry import load_predictor
 
-    return ServiceController(network, load_predictor(Path(models), network), ControlConfig(budget_s=5.0))
+    key = (str(Path(models).resolve()), network.digest)
+    if key not in _PREDICTORS:
+        _PREDICTORS[key] = ServiceController(network, load_predictor(Path(models), network), ControlConfig(budget_s=5.0))
+    return _PREDICTORS[key]
 
 
 class CertifiedLabeller:
