@@ -52,7 +52,7 @@ STEPS = 10
 EPISODES = ((7001, 30), (7002, 38), (7003, 58), (7004, 82), (7005, 106), (7006, 128), (7007, 150), (7008, 160))
 OLD = {"time_limit": 240.0, "mip_rel_gap": 1e-3}
 NEW = DataSettings(CASE).labelling  # the default of `resched dataset generate`
-REFERENCE = {"time_limit": 900.0, "mip_rel_gap": 1e-4}
+REFERENCE = {"time_limit": 300.0, "mip_rel_gap": 1e-4}
 REFERENCE_STEP = 4
 OUT = Path(__file__).parent / "results" / "labels.json"
 

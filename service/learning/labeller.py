@@ -61,7 +61,7 @@ def _predictor(models: str, network: Network):
 
     key = (str(Path(models).resolve()), network.digest)
     if key not in _PREDICTORS:
-        _PREDICTORS[key] = ServiceController(network, load_predictor(Path(models), network), ControlConfig(budget_s=5.0))
+        _PREDICTORS[key] = ServiceController(network, load_predictor(Path(models), network), ControlConfig(budget_s=120.0))
     return _PREDICTORS[key]
 
 
