@@ -181,16 +181,19 @@ CANDIDATE_STEPS = (1, 2, 3)
 
 
 def candidates(time_limit: float) -> dict[str, LabelSettings]:
-    base = LabelSettings(time_limit=time_limit, start="none")
-    return {"none": base, "previous": replace(base, start="previous"), "ensemble": replace(base, start="ensemble"),
-            "previous+abs100": replace(base, start="previous", mip_abs_gap=100.0),
-            "previous+abs200": replace(base, start="previous", mip_abs_gap=200.0)}
+    base = LabelSettings(time_limit=time_limit, start="none", relaxation=False)
+    prev = replace(base, start="previous")
+    return {"none": base, "previous": prev, "ensemble": replace(base, start="ensemble"),
+            "previous+abs100": replace(prev, mip_abs_gap=100.0), "previous+abs200": replace(prev, mip_abs_gap=200.0),
+            "previous+relaxation": replace(prev, relaxation=True),
+            "previous+relaxation+abs200": replace(prev, relaxation=True, mip_abs_gap=200.0)}
 
 
-def run_candidates(cache: Path) -> None:
+def run_candidates(cache: Path, names: list[str] | None = None) -> None:
     only = {(seed, k) for seed, _ in EPISODES for k in CANDIDATE_STEPS}
     for name, settings in candidates(NEW.time_limit).items():
-        run_new(cache, settings, f"cand-{name}", only)
+        if names is None or name in names:
+            run_new(cache, settings, f"cand-{name}", only)
 
 
 def run_reference(cache: Path) -> None:
@@ -295,13 +298,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("stage", choices=("old", "new", "candidates", "reference", "report", "all"))
     ap.add_argument("--cache", type=Path, default=Path(".cache/bench-labels"))
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--candidates", nargs="*", default=None, help="only these candidates (default: all)")
     args = ap.parse_args(argv)
     if args.stage in ("old", "all"):
         run_old(args.cache)
     if args.stage in ("new", "all"):
         run_new(args.cache, NEW)
     if args.stage in ("candidates", "all"):
-        run_candidates(args.cache)
+        run_candidates(args.cache, args.candidates)
     if args.stage in ("reference", "all"):
         run_reference(args.cache)
     if args.stage in ("report", "all"):

@@ -3,22 +3,25 @@
 Each step solves the state's MILP with a time limit, stopping at ``mip_rel_gap`` or ``mip_abs_gap``, whichever
 comes first. HiGHS gets a MIP start: the previous step's incumbent shifted by one service (consecutive states
 of an episode share all but one free service) and/or the bundled ensemble's plan, whichever the LP rates
-lower. The incumbent is applied to the plant however the solve ended. It becomes a label when its certified
+lower. Before the MILP, the start's LP and the LP relaxation are solved: when the relaxation's bound already
+meets the stopping rule, that pair is the certificate and the MILP is skipped. The incumbent is applied to the plant however the solve ended. It becomes a label when its certified
 gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
 minimum-units fallback drives the plant and the step has no label.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from service.learning.labels import decode, encode
 from service.mpc.episode import Controller, fallback, timed
-from service.mpc.results import MpcResult
-from service.mpc.solve import LpSession, solve_milp
+from service.mpc.highs import HighsModel
+from service.mpc.results import MpcResult, Status
+from service.mpc.solve import LpSession, assemble, solve_milp
+from service.mpc.validation import check_state
 from service.mpc.state import Integers, MpcState
 from service.network.case import Network
 
@@ -35,6 +38,7 @@ class LabelSettings:
     max_gap: float = 5e-3  # certified gap of a label
     start: str = "previous"  # MIP start: one of STARTS
     models: str = "models"  # the ensemble for start "ensemble"/"both"
+    relaxation: bool = True  # certify the start by the LP relaxation first; the MILP only if that is not enough
 
     def __post_init__(self):
         if self.start not in STARTS:
@@ -105,10 +109,37 @@ class CertifiedLabeller:
         self.start_source = best[1] if best else "none"
         return best[2] if best else None
 
+    def by_relaxation(self, state: MpcState, start: Integers) -> MpcResult | None:
+        """The start's LP with the LP relaxation as its bound, when that already meets the MILP's stopping rule.
+
+        Both are proven: the relaxation bounds the MILP from below, the start is a feasible MILP solution. On a
+        midday state the relaxation is within 1e-4 of the optimum and the two LPs cost about half the MILP.
+        """
+        st = self.settings
+        problem, build = assemble(self.network, state)
+        model = HighsModel(problem, self.threads)
+        bound = model.solve_relaxation(st.time_limit)
+        res = model.solve_fixed(start, st.time_limit)
+        if not res.status.feasible or not np.isfinite(bound):
+            return None
+        tol = max(st.mip_rel_gap * abs(res.objective), st.mip_abs_gap)
+        if res.objective - bound > tol:
+            return None
+        gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
+        return replace(res, status=Status.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
+                       build_time=build)
+
     def _control(self, state: MpcState):
         st = self.settings
-        res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, self._start(state),
-                         st.mip_abs_gap)
+        start = self._start(state)
+        res = None
+        if start is not None and st.relaxation:
+            check_state(self.network, state)
+            res = self.by_relaxation(state, start)
+            if res is not None:
+                self.start_source += "+relaxation"
+        if res is None:
+            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, st.mip_abs_gap)
         self.milp = res
         if not res.status.feasible:
             self.previous = None

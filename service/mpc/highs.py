@@ -90,6 +90,21 @@ class HighsModel:
         h.setOptionValue("mip_abs_gap", float(mip_abs_gap) if mip_abs_gap > 0 else 1e-6)
         return self._run(milp=True)
 
+    def solve_relaxation(self, time_limit: float = 240.0) -> float:
+        """The LP relaxation's optimum (integrality dropped): a proven lower bound on the MILP, -inf if not solved.
+
+        Leaves the model relaxed: :meth:`solve_fixed` then fixes integers warm from the relaxation's basis.
+        """
+        if self.mode == "milp":
+            idx = self.problem.integer.astype(np.int32)
+            self.highs.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
+            self.mode = "relaxed"
+        self.highs.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        self.highs.run()
+        if self.highs.getModelStatus() != _HS.kOptimal:
+            return -np.inf
+        return float(self.highs.getInfo().objective_function_value)
+
     def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
         """Solve the LP with ``integers`` fixed; a second call re-solves warm from the previous basis."""
         idx, val = integer_values(self.problem, integers)

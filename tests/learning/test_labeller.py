@@ -20,9 +20,25 @@ def test_shift_moves_every_free_service_one_ahead(tiny):
     assert np.array_equal(encode(tiny, nxt)[:, :-2], c[:, 1:-1])
     plant.apply(out.decision)
     lab(plant.state(10))
-    assert lab.start_source == "previous"
+    assert lab.start_source.startswith("previous")
 
 
 def test_unknown_start_is_refused():
     with pytest.raises(ValueError, match="start: bad value"):
         LabelSettings(start="guess")
+
+
+def test_the_relaxation_certificate_is_a_proven_one(tiny):
+    from service.learning.certificate import certify, verify
+    from service.mpc.solve import solve_milp
+
+    state = plant_for(tiny, 4).state(10)
+    exact = solve_milp(tiny, state, 60.0, 1e-9)
+    lab = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=1.0))  # accept whatever the relaxation proves
+    res = lab.by_relaxation(state, exact.integers)
+    cert = certify(res)
+    assert res is not None and verify(tiny, state, res.integers, cert) == []
+    assert cert.bound <= exact.objective + 1e-6 and cert.objective >= exact.objective - 1e-6
+    strict = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=0.0, mip_abs_gap=0.0))
+    gap = cert.objective - cert.bound
+    assert (strict.by_relaxation(state, exact.integers) is None) == (gap > 0)
