@@ -40,9 +40,9 @@ from service.learning.labeller import STARTS, CertifiedLabeller, LabelSettings
 from service.learning.labels import encode
 from service.mpc.episode import EpisodeSpec, applied_cost, max_steps, milp_controller, scenario
 from service.mpc.plant import Plant
-from service.mpc.results import Status
+from service.mpc.results import SolveStatus
 from service.mpc.solve import solve_milp
-from service.network.case import load_case
+from service.network.loader import load_case
 
 CASE = "beijing"
 HORIZON = 40
@@ -119,11 +119,13 @@ def run_old(cache: Path) -> None:
                     raise RuntimeError(f"{path}: cached s0 {rec['state'].s0}, replay gives {state.s0}")
             else:
                 out = control(state)
+                if out.decision is None:
+                    raise RuntimeError(f"seed {spec.seed} step {step}: {out.reason}")
                 r = out.result
                 milp = out.source == "milp"
-                solved = Solved(r.status.value if milp else Status.TIME_LIMIT_NO_SOLUTION.value,
+                solved = Solved(r.status.value if milp else SolveStatus.TIME_LIMIT_NO_SOLUTION.value,
                                 r.objective if milp else None, r.dual_bound, r.mip_gap if milp else None,
-                                r.integers if milp else None, out.cpu, out.time, milp and r.status == Status.OPTIMAL)
+                                r.integers if milp else None, out.cpu, out.time, milp and r.status == SolveStatus.OPTIMAL)
                 rec = {"state": state, "decision": out.decision, "solved": solved, "source": out.source}
                 _dump(path, rec)
                 _log(f"old seed {spec.seed} step {step} s0 {state.s0}: {solved.status} gap {solved.gap} "

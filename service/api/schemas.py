@@ -24,8 +24,11 @@ Rate = Annotated[float, Field(ge=0, le=MAX_RATE, allow_inf_nan=False)]
 Units = Annotated[int, Field(ge=0, le=64)]
 
 
-def _pair(t):
-    return Annotated[list[t], Field(min_length=2, max_length=2)]
+# One value per history service (h = 0, 1). Aliases, not a function: a type checker reads them.
+TimePair = Annotated[list[Time], Field(min_length=2, max_length=2)]
+DurationPair = Annotated[list[Duration], Field(min_length=2, max_length=2)]
+PaxPair = Annotated[list[Pax], Field(min_length=2, max_length=2)]
+UnitsPair = Annotated[list[Units], Field(min_length=2, max_length=2)]
 
 
 class LineStateIn(BaseModel):
@@ -34,22 +37,22 @@ class LineStateIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     line: str = Field(description="line code as in GET /network (e.g. LC, L13, L8)", max_length=32)
-    departure: list[_pair(Time)] = Field(
+    departure: list[TimePair] = Field(
         description="realised departures of the two history services (s from the time origin); axes [P, 2]: "
                     "platform p, history service h = 0 (older), 1 (latest); increasing along h")
-    arrival: list[_pair(Time)] = Field(
+    arrival: list[TimePair] = Field(
         description="realised arrivals of the history services (s); axes [P, 2]; arrival <= departure")
-    running: list[_pair(Duration)] = Field(
+    running: list[DurationPair] = Field(
         description="running time from platform p to p+1 of the history services (s; 0 at p = P-1); axes [P, 2]")
-    units: list[_pair(Units)] = Field(
+    units: list[UnitsPair] = Field(
         description="composition of the history services (units per train); axes [P, 2]; "
                     "within the case's units range except at p = P-1")
-    boarded: list[_pair(Pax)] = Field(description="passengers boarded at departure (pax); axes [P, 2]")
-    arrived: list[_pair(Pax)] = Field(description="passengers on board arriving from p-1 (pax); axes [P, 2]")
-    transferred: list[_pair(Pax)] = Field(description="passengers transferring in from other lines (pax); axes [P, 2]")
+    boarded: list[PaxPair] = Field(description="passengers boarded at departure (pax); axes [P, 2]")
+    arrived: list[PaxPair] = Field(description="passengers on board arriving from p-1 (pax); axes [P, 2]")
+    transferred: list[PaxPair] = Field(description="passengers transferring in from other lines (pax); axes [P, 2]")
     waiting: list[Pax] = Field(
         description="passengers waiting at the scheduled departure of local service 0 (pax); axes [P]")
-    planned_arrival: list[_pair(Time)] = Field(
+    planned_arrival: list[TimePair] = Field(
         description="planned arrivals of local services N and N+1 (s), the terminal coupling; axes [P, 2]; increasing")
     depot: int = Field(ge=0, le=10_000,
                        description="units available to the window: in the depot or due back from window runs (units)")
@@ -80,7 +83,7 @@ class RescheduleRequest(BaseModel):
 
 
 class AttemptOut(BaseModel):
-    source: str = Field(description="network:<rank>, fallback:shift, fallback:min_units, fallback:milp or infer")
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
     iterations: int = Field(description="simplex iterations")
@@ -97,8 +100,12 @@ class Provenance(BaseModel):
 
 
 class Timings(BaseModel):
-    reduce: float = Field(description="request to domain state, validation and problem assembly (s)")
-    infer: float = Field(description="ensemble inference (s)")
+    convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
+    # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
+    validate_s: float = Field(alias="validate", description="the validator on the state (s)")
+    assemble: float = Field(description="the LP/MILP arrays and loading them into HiGHS (s)")
+    reduce: float = Field(description="the ensemble's state reduction and normalisation (s; 0 without an ensemble)")
+    infer: float = Field(description="the networks' forward passes and decoding (s)")
     solve: float = Field(description="every LP/MILP attempt (s)")
     persist: float | None = Field(None, description="storing request and decision (s); null in a stored copy")
     total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")
@@ -126,11 +133,13 @@ class LineScheduleOut(BaseModel):
                                                "first) of the free services; axes [N-2, C]")
 
 
-class Decision(BaseModel):
+class DecisionOut(BaseModel):
+    """What to apply now (local service 2 on every platform); the core's value is ``mpc.state.Decision``."""
+
     lines: list[LineDecision]
 
 
-class Schedule(BaseModel):
+class ScheduleOut(BaseModel):
     lines: list[LineScheduleOut]
 
 
@@ -150,6 +159,6 @@ class RescheduleResponse(BaseModel):
     model_version: str
     provenance: Provenance
     timings: Timings
-    decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")
-    schedule: Schedule | None = Field(description="the whole rescheduled window")
+    decision: DecisionOut | None = Field(description="local service 2 on every platform: what to apply now")
+    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")

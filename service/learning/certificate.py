@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.solve import solve_lp
 from service.mpc.state import Integers, MpcState
 from service.network.case import Network
@@ -24,7 +24,7 @@ GAP_BUCKETS = (1e-4, 1e-3, 2e-3, 5e-3, 1e-2, math.inf)
 class Certificate:
     """What a solve proved. ``objective`` is NaN and ``gap`` inf without an incumbent."""
 
-    status: Status
+    status: SolveStatus
     objective: float
     bound: float  # proven lower bound on the optimum (-inf if HiGHS proved none)
 
@@ -43,12 +43,12 @@ class Certificate:
 def certify(result: MpcResult | None) -> Certificate:
     """The certificate of a MILP result (``None``: no MILP was solved, e.g. the step fell back)."""
     if result is None:
-        return Certificate(Status.ERROR, math.nan, -math.inf)
+        return Certificate(SolveStatus.ERROR, math.nan, -math.inf)
     bound = -math.inf if result.dual_bound is None else float(result.dual_bound)
     if not result.status.feasible:
         return Certificate(result.status, math.nan, bound)
     obj = float(result.objective)
-    if result.status == Status.OPTIMAL and not math.isfinite(bound):  # HiGHS closed the gap without reporting
+    if result.status == SolveStatus.OPTIMAL and not math.isfinite(bound):  # HiGHS closed the gap without reporting
         bound = obj * (1 - (result.mip_gap or 0.0))
     if obj < bound <= obj + 1e-9 * max(abs(obj), 1.0):  # HiGHS' bound may pass the incumbent by rounding
         bound = obj

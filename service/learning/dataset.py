@@ -35,6 +35,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -44,8 +45,8 @@ from service.learning.labels import encode
 from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import ReductionSpec, state_vector
 from service.mpc.episode import EpisodeSpec, episode
-from service.mpc.results import Status
-from service.network.case import load_case
+from service.mpc.results import SolveStatus
+from service.network.loader import load_case
 from service.network.demand import draw_scaling
 
 MANIFEST = "dataset.json"
@@ -107,7 +108,7 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
     def on_step(rec):
         milp = rec.outcome.source == "milp"
         cert = certify(labeller.milp)
-        labels = encode(net, rec.outcome.result.integers) if milp else np.full((M, K), -1)
+        labels = encode(net, rec.result.integers) if milp else np.full((M, K), -1)
         rows.append((state_vector(net, rec.state, "full"), state_vector(net, rec.state, "reduced", settings.reduction),
                      labels, milp and cert.labels(settings.max_gap), cert.status.value, cert.objective, cert.bound,
                      cert.gap, labeller.start_source, labeller.milp.solve_time, rec.outcome.cpu, rec.stage_cost,
@@ -115,12 +116,9 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
         log.info("seed %d s0 %d: %s gap %.3g %% start %s cpu %.1f s", seed, rec.s0, cert.status.value,
                  100 * cert.gap, labeller.start_source, rec.outcome.cpu)
 
-    aborted = ""
-    try:
-        episode(net, labeller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon,
-                settings.forecast, on_step=on_step, scaling=scaling)
-    except RuntimeError as exc:  # even the fallback LP is infeasible: keep the steps so far, say why
-        aborted = str(exc)
+    ep = episode(net, labeller, EpisodeSpec.draw(net, seed), settings.steps, settings.horizon, settings.forecast,
+                 on_step=on_step, scaling=scaling)
+    aborted = "" if ep.stopped is None else str(ep.stopped.reason)  # even the fallback LP is infeasible
     head = {"seed": np.array(seed), "scaling_knots": scaling.knots.astype(np.float32),
             "scaling_step": np.array(scaling.step), "aborted": np.array(aborted)}
     if not rows:
@@ -148,8 +146,8 @@ def _counts(arrays: dict) -> dict:
     for g in gap[labelled]:
         gaps[bucket(float(g))] = gaps.get(bucket(float(g)), 0) + 1
     return {"steps": int(len(status)), "labelled": int(labelled.sum()),
-            "infeasible": int(np.sum(status == Status.INFEASIBLE.value)),
-            "time_limit": int(np.sum(status == Status.TIME_LIMIT.value)),
+            "infeasible": int(np.sum(status == SolveStatus.INFEASIBLE.value)),
+            "time_limit": int(np.sum(status == SolveStatus.TIME_LIMIT.value)),
             "solve_time": float(np.sum(arrays.get("solve_time", 0.0))), "cpu": float(np.sum(arrays.get("cpu", 0.0))),
             "aborted": bool(str(arrays.get("aborted", ""))),
             "by_s0_bin": {k: {"visited": v[0], "labelled": v[1]} for k, v in sorted(bins.items(), key=_bin_key)},
@@ -185,7 +183,7 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
     settings.labelling  # validates the start
     out.mkdir(parents=True, exist_ok=True)
     path = out / MANIFEST
-    manifest = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
+    manifest: dict[str, Any] = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),
                 "shards": {}}
     if path.exists():
         old = json.loads(path.read_text())
@@ -246,7 +244,7 @@ def _keep(z, max_gap: float | None) -> np.ndarray:
 
 
 def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
-                 max_gap: float | None = None) -> dict[str, np.ndarray]:
+                 max_gap: float | None = None) -> dict[str, Any]:
     """The labelled records of one or more datasets: ``x [R, D]`` float32, ``y [R, M, K]``, ``episode [R]`` (seed),
     ``s0 [R]``, ``gap [R]`` (certified, a fraction).
 
@@ -271,7 +269,9 @@ def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
                 if "labelled" not in z:
                     continue
                 keep = _keep(z, max_gap)
-                xs.append(z[kind][keep].astype(np.float32)), ys.append(z["labels"][keep]), s0s.append(z["s0"][keep])
+                xs.append(z[kind][keep].astype(np.float32))
+                ys.append(z["labels"][keep])
+                s0s.append(z["s0"][keep])
                 gaps.append(np.asarray(z["gap"], float)[keep])
                 eps.append(np.full(int(keep.sum()), int(z["seed"])))
     if not xs or not sum(len(x) for x in xs):

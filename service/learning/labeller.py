@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from service.learning.labels import decode, encode
-from service.mpc.episode import Controller, fallback, timed
+from service.mpc.episode import EpisodeController, NoSchedule, fallback, timed
 from service.mpc.highs import HighsModel
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import ControlStatus, MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble, solve_milp
 from service.mpc.validation import check_state
 from service.mpc.state import Integers, MpcState
@@ -79,7 +79,7 @@ class CertifiedLabeller:
         self.previous: tuple[int, Integers] | None = None  # (s0, incumbent) of the last step
         self.milp: MpcResult | None = None
         self.start_source = "none"  # where the last MIP start came from
-        self.control: Controller = timed(self._control)
+        self.control: EpisodeController = timed(self._control)
 
     def __call__(self, state: MpcState):
         return self.control(state)
@@ -126,7 +126,7 @@ class CertifiedLabeller:
         if res.objective - bound > tol:
             return None
         gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
-        return replace(res, status=Status.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
+        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
                        build_time=build)
 
     def _control(self, state: MpcState):
@@ -144,6 +144,9 @@ class CertifiedLabeller:
         if not res.status.feasible:
             self.previous = None
             fb = fallback(self.network, state)
+            if not fb.status.feasible:
+                return NoSchedule(ControlStatus.INFEASIBLE, f"no feasible plan at s0={state.s0}: the MILP is "
+                                                            f"{res.status}, the fallback LP {fb.status}")
             return fb.decision(), "fallback:keep_order", fb
         self.previous = (state.s0, res.integers)
         return res.decision(), "milp", res

@@ -1,4 +1,4 @@
-"""Integer decisions as classes: per line and free service, one of ``(C + 1) * U`` classes (MODEL.md D).
+"""Integer decisions as classes: per line and free service, one of ``(C + 1) * U`` classes (docs/model.md (37)).
 
 A valid order row over ``C`` return candidates is non-increasing, so it is ``i`` ones then zeros
 (pattern ``i = 0..C``); with ``U = units_max - units_min + 1`` compositions the class is
@@ -73,8 +73,8 @@ def decode(network: Network, classes: np.ndarray) -> Integers:
 def _fifo(lags: tuple[int, ...], o: np.ndarray) -> np.ndarray:
     """Smallest rows above ``o`` that keep each row non-increasing and each returning run returned later on."""
     o = o.copy()
-    lags = list(lags)
-    pairs = [(c, lags.index(lag - 1)) for c, lag in enumerate(lags) if lag - 1 in lags]
+    lag_list = list(lags)
+    pairs = [(c, lag_list.index(lag - 1)) for c, lag in enumerate(lag_list) if lag - 1 in lag_list]
     for f in range(1, len(o)):
         for c, c2 in pairs:
             o[f, c] = max(o[f, c], o[f - 1, c2])
@@ -102,13 +102,13 @@ class JointMap:
     """The paper's joint encoding: one class per combination of line classes seen more than ``threshold`` times.
 
     ``actions[a]`` is the per-line class tuple of joint class ``a``. A record whose label uses a dropped
-    combination at any step is dropped from training (MODEL.md F.3).
+    combination at any step is dropped from training (docs/model.md (37)).
     """
 
     actions: tuple[tuple[int, ...], ...]
 
     @classmethod
-    def fit(cls, labels: np.ndarray, threshold: int) -> "JointMap":
+    def fit(cls, labels: np.ndarray, threshold: int) -> JointMap:
         """From labels ``[R, M, K]``: combinations occurring more than ``threshold`` times at some step."""
         keep = set()
         for k in range(labels.shape[2]):

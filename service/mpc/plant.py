@@ -2,7 +2,7 @@
 
 The plant keeps the realised day per line, arrays ``[P, J]`` over platform ``p`` and global service ``j``
 (NaN where a service is not yet realised). Each step applies local service 2 on every platform
-(MODEL.md C.4): the decided times and composition, boarding ``min(C, n_before)``, transfers from the
+(docs/model.md (31)): the decided times and composition, boarding ``min(C, n_before)``, transfers from the
 realised arrivals, the depot ledger, then shifts every window by one service.
 """
 
@@ -52,7 +52,7 @@ class Plant:
         self.s0 = s0
         self.depot = list(int(x) for x in depot)
         ops = network.operations
-        self._links = {}
+        self._links: dict[tuple[int, int], list] = {}
         for t in network.transfers:
             self._links.setdefault((t.line, t.platform), []).append(t)
         if s0 - max(int(ln.window_shift[-1]) for ln in network.lines) < 0 or s0 + 60 > J:
@@ -71,7 +71,7 @@ class Plant:
             int(self.depot[m] + ops.baseline_units * (ln.window_shift[-1] + HISTORY)) for m, ln in enumerate(network.lines))
         self._realise(todo, timetable=True)
         self.events: list[list[tuple[float, int]]] = [[] for _ in network.lines]  # (time, units), + back, - out
-        for m, ln in enumerate(network.lines):
+        for m in range(len(network.lines)):
             rec = self.records[m]
             done0 = ~np.isnan(rec.departure[0])
             doneP = ~np.isnan(rec.departure[-1])

@@ -1,4 +1,5 @@
-"""Solver outcomes as data: a status enum, and the schedule and passenger flows of a solved window."""
+"""Outcomes as data: a solve's status, a control call's status, and the schedule and passenger flows of a solved
+window."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 from service.mpc.state import Decision, Integers
 
 
-class Status(StrEnum):
+class SolveStatus(StrEnum):
     """Outcome of a solve. ``feasible`` statuses carry a schedule."""
 
     OPTIMAL = "optimal"
@@ -22,7 +23,16 @@ class Status(StrEnum):
 
     @property
     def feasible(self) -> bool:
-        return self in (Status.OPTIMAL, Status.TIME_LIMIT)
+        return self in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT)
+
+
+class ControlStatus(StrEnum):
+    """What one control call produced (the served controller's and every closed-loop controller's answer).
+    Only ``ok`` carries a schedule."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"  # every rung solved to infeasibility: no schedule satisfies the constraints
+    BUDGET_EXHAUSTED = "budget_exhausted"  # the time budget ran out before any rung found a schedule
 
 
 @dataclass(frozen=True)
@@ -53,7 +63,7 @@ class LineSchedule:
 class MpcResult:
     """A solved (or not) MPC problem. ``lines``, ``integers`` and ``objective`` are None unless feasible."""
 
-    status: Status
+    status: SolveStatus
     objective: float | None
     integers: Integers | None
     lines: tuple[LineSchedule, ...] | None

@@ -11,7 +11,7 @@ from service.learning.labeller import CertifiedLabeller
 from service.learning.labels import decode
 from service.learning.reduction import state_vector
 from service.mpc.episode import EpisodeSpec, episode
-from service.mpc.results import Status
+from service.mpc.results import SolveStatus
 from service.network.demand import draw_scaling
 from tests.learning.conftest import TINY
 
@@ -26,7 +26,7 @@ def test_stored_certificates_verify(tiny):
     assert len(states) == len(shard["s0"]) > 0
     for k, state in enumerate(states):
         assert np.allclose(state_vector(tiny, state, "full").astype(np.float16), shard["full"][k])
-        cert = Certificate(Status(str(shard["status"][k])), float(shard["objective"][k]), float(shard["bound"][k]))
+        cert = Certificate(SolveStatus(str(shard["status"][k])), float(shard["objective"][k]), float(shard["bound"][k]))
         assert cert.bound <= cert.objective and math.isclose(cert.gap, float(shard["gap"][k]), rel_tol=1e-5,
                                                                  abs_tol=1e-9)
         assert verify(tiny, state, decode(tiny, shard["labels"][k]), cert) == []
@@ -37,12 +37,12 @@ def test_stored_certificates_verify(tiny):
 
 
 def test_a_time_limited_incumbent_is_a_label_only_within_the_gap():
-    assert Certificate(Status.TIME_LIMIT, 1000.0, 996.0).labels(5e-3)
-    assert not Certificate(Status.TIME_LIMIT, 1000.0, 990.0).labels(5e-3)
-    none = Certificate(Status.TIME_LIMIT_NO_SOLUTION, math.nan, 990.0)
+    assert Certificate(SolveStatus.TIME_LIMIT, 1000.0, 996.0).labels(5e-3)
+    assert not Certificate(SolveStatus.TIME_LIMIT, 1000.0, 990.0).labels(5e-3)
+    none = Certificate(SolveStatus.TIME_LIMIT_NO_SOLUTION, math.nan, 990.0)
     assert none.gap == math.inf and not none.labels(1.0)
     assert certify(None).gap == math.inf  # a fallback plan has no bound: never a label
-    assert Certificate(Status.OPTIMAL, 1000.0, -math.inf).gap == math.inf
+    assert Certificate(SolveStatus.OPTIMAL, 1000.0, -math.inf).gap == math.inf
 
 
 @pytest.mark.parametrize("gap, label", [(0.0, "<= 0.01 %"), (5e-4, "<= 0.1 %"), (5e-3, "<= 0.5 %"),
