@@ -34,7 +34,7 @@ class LabelSettings:
 
     time_limit: float = 30.0  # s per MILP
     mip_rel_gap: float = 1e-3
-    mip_abs_gap: float = 0.0  # objective units; 0 = off (HiGHS' 1e-6)
+    mip_abs_gap: float = 0.0  # objective units, capped per state (abs_gap); 0 = off (HiGHS' 1e-6)
     max_gap: float = 5e-3  # certified gap of a label
     start: str = "previous"  # MIP start: one of STARTS
     models: str = "models"  # the ensemble for start "ensemble"/"both"
@@ -77,6 +77,7 @@ class CertifiedLabeller:
         self.settings = settings
         self.threads = threads
         self.previous: tuple[int, Integers] | None = None  # (s0, incumbent) of the last step
+        self.previous_objective = 0.0
         self.milp: MpcResult | None = None
         self.start_source = "none"  # where the last MIP start came from
         self.control: EpisodeController = timed(self._control)
@@ -109,6 +110,15 @@ class CertifiedLabeller:
         self.start_source = best[1] if best else "none"
         return best[2] if best else None
 
+    def abs_gap(self) -> float:
+        """The absolute gap of this step: ``mip_abs_gap``, but never more than half of ``max_gap`` times the
+        previous step's objective (consecutive objectives are close), so that a solve it stops is still a
+        label; 0 on an episode's first step."""
+        st = self.settings
+        if self.previous is None or not st.mip_abs_gap:
+            return 0.0
+        return min(st.mip_abs_gap, 0.5 * st.max_gap * abs(self.previous_objective))
+
     def by_relaxation(self, state: MpcState, start: Integers) -> MpcResult | None:
         """The start's LP with the LP relaxation as its bound, when that already meets the MILP's stopping rule.
 
@@ -122,7 +132,7 @@ class CertifiedLabeller:
         res = model.solve_fixed(start, st.time_limit)
         if not res.status.feasible or not np.isfinite(bound):
             return None
-        tol = max(st.mip_rel_gap * abs(res.objective), st.mip_abs_gap)
+        tol = max(st.mip_rel_gap * abs(res.objective), self.abs_gap())
         if res.objective - bound > tol:
             return None
         gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
@@ -139,7 +149,7 @@ class CertifiedLabeller:
             if res is not None:
                 self.start_source += "+relaxation"
         if res is None:
-            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, st.mip_abs_gap)
+            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, self.abs_gap())
         self.milp = res
         if not res.status.feasible:
             self.previous = None
@@ -149,4 +159,5 @@ class CertifiedLabeller:
                                                             f"{res.status}, the fallback LP {fb.status}")
             return fb.decision(), "fallback:keep_order", fb
         self.previous = (state.s0, res.integers)
+        self.previous_objective = float(res.objective)
         return res.decision(), "milp", res
