@@ -181,10 +181,11 @@ def run_new(cache: Path, settings: LabelSettings, name: str = "new", only: set |
 # Candidates of "faster certified labels", measured on the same states (steps 1..3 of every episode, where a
 # previous step exists), each with the new pipeline's time limit. See docs/learning.md.
 CANDIDATE_STEPS = (1, 2, 3)
+CANDIDATE_WALL_LIMIT = 30.0  # s: the candidates were measured with a wall-clock limit, before the CPU limit
 
 
 def candidates(time_limit: float) -> dict[str, LabelSettings]:
-    base = LabelSettings(time_limit=time_limit, start="none", relaxation=False)
+    base = LabelSettings(time_limit=time_limit, cpu_limit=None, start="none", relaxation=False)
     prev = replace(base, start="previous")
     return {"none": base, "previous": prev, "ensemble": replace(base, start="ensemble"),
             "previous+abs100": replace(prev, mip_abs_gap=100.0), "previous+abs200": replace(prev, mip_abs_gap=200.0),
@@ -194,7 +195,7 @@ def candidates(time_limit: float) -> dict[str, LabelSettings]:
 
 def run_candidates(cache: Path, names: list[str] | None = None) -> None:
     only = {(seed, k) for seed, _ in EPISODES for k in CANDIDATE_STEPS}
-    for name, settings in candidates(NEW.time_limit).items():
+    for name, settings in candidates(CANDIDATE_WALL_LIMIT).items():
         if names is None or name in names:
             run_new(cache, settings, f"cand-{name}", only)
 
@@ -261,7 +262,7 @@ def report(cache: Path, out: Path) -> dict:
     o = _summary([old[k]["solved"] for k in both], s0)
     n = _summary([new[k]["solved"] for k in both], s0)
     cand = {}
-    for name in candidates(NEW.time_limit):
+    for name in candidates(CANDIDATE_WALL_LIMIT):
         c = _cached(cache, f"cand-{name}")
         keys = sorted(set(c) & set(old))
         if keys:
@@ -285,7 +286,7 @@ def report(cache: Path, out: Path) -> dict:
         "episodes": [{"seed": s, "s0": x} for s, x in EPISODES], "steps": STEPS,
         "old": {"settings": OLD | {"labels": "optimal only"}} | o,
         "new": {"settings": asdict(NEW)} | n,
-        "candidates": {"steps": list(CANDIDATE_STEPS), "time_limit": NEW.time_limit} | cand,
+        "candidates": {"steps": list(CANDIDATE_STEPS), "wall_time_limit_s": CANDIDATE_WALL_LIMIT} | cand,
         "agreement": {"reference": REFERENCE, "states": agreement},
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "note": "shared machine (2 cores, several engineers): CPU time, not wall time, is compared"},

@@ -30,7 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--episodes", type=int, required=True)
     g.add_argument("--steps", type=int, default=d.steps)
     g.add_argument("--horizon", type=int, default=d.horizon)
-    g.add_argument("--time-limit", type=float, default=d.time_limit, help="MILP time limit per step (s)")
+    g.add_argument("--time-limit", type=float, default=d.time_limit, help="MILP wall-clock limit per step (s, a backstop)")
+    g.add_argument("--cpu-limit", type=float, default=d.cpu_limit,
+                   help="MILP CPU-time limit per step (s): the same work per solve however loaded the machine")
     g.add_argument("--mip-gap", type=float, default=d.mip_gap, help="mip_rel_gap: where HiGHS stops")
     g.add_argument("--mip-abs-gap", type=float, default=d.mip_abs_gap,
                    help="mip_abs_gap in objective units (0: off); HiGHS stops at whichever gap is met first")
@@ -100,7 +102,8 @@ def run_generate(args) -> int:
 
     settings = DataSettings(args.case, args.steps, args.horizon, args.time_limit, args.mip_gap, args.segments,
                             args.segment_length, args.mip_abs_gap, args.max_gap, args.start, args.models,
-                            args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast)
+                            args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast,
+                            args.cpu_limit)
     args.out.mkdir(parents=True, exist_ok=True)
     handler = logging.FileHandler(args.log or args.out / "generate.log")
     handler.setFormatter(logging.Formatter("%(asctime)s %(processName)s %(message)s"))

@@ -63,7 +63,7 @@ class DataSettings:
     case: str
     steps: int = 30
     horizon: int = 40
-    time_limit: float = 30.0  # s per MILP
+    time_limit: float = 300.0  # s of wall clock per MILP (a backstop)
     mip_gap: float = 1e-3  # mip_rel_gap: where HiGHS stops
     segments: int = 4
     segment_length: int = 9
@@ -76,6 +76,7 @@ class DataSettings:
     demand_high: float = 1.6
     demand_step: int = 40  # services between the knots of a varying multiplier
     forecast: str = "realised"  # or "expected": the controller sees the (scaled) expected rates
+    cpu_limit: float = 10.0  # s of CPU per MILP: the limit that decides
 
     @property
     def reduction(self) -> ReductionSpec:
@@ -83,7 +84,8 @@ class DataSettings:
 
     @property
     def labelling(self) -> LabelSettings:
-        return LabelSettings(self.time_limit, self.mip_gap, self.mip_abs_gap, self.max_gap, self.start, self.models)
+        return LabelSettings(self.time_limit, self.cpu_limit, self.mip_gap, self.mip_abs_gap, self.max_gap, self.start,
+                             self.models)
 
 
 def shard_name(seed: int) -> str:

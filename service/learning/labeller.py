@@ -1,6 +1,6 @@
 """The certified labeller: the MILP controller of data generation, with a MIP start and a certificate per step.
 
-Each step solves the state's MILP with a time limit, stopping at ``mip_rel_gap`` or ``mip_abs_gap``, whichever
+Each step solves the state's MILP with a CPU-time limit (and a wall-clock backstop), stopping at ``mip_rel_gap`` or ``mip_abs_gap``, whichever
 comes first. HiGHS gets a MIP start: the previous step's incumbent shifted by one service (consecutive states
 of an episode share all but one free service) and/or the bundled ensemble's plan, whichever the LP rates
 lower. Before the MILP, the start's LP and the LP relaxation are solved: when the relaxation's bound already
@@ -32,7 +32,8 @@ STARTS = ("none", "previous", "ensemble", "both")
 class LabelSettings:
     """How one state is labelled (defaults: the measured choice, docs/learning.md "Certified labels")."""
 
-    time_limit: float = 30.0  # s per MILP
+    time_limit: float = 300.0  # s of wall clock per MILP: a backstop
+    cpu_limit: float | None = 10.0  # s of CPU per MILP: the limit that decides (the same work however loaded)
     mip_rel_gap: float = 1e-3
     mip_abs_gap: float = 0.0  # objective units, capped per state (abs_gap); 0 = off (HiGHS' 1e-6)
     max_gap: float = 5e-3  # certified gap of a label
@@ -149,7 +150,8 @@ class CertifiedLabeller:
             if res is not None:
                 self.start_source += "+relaxation"
         if res is None:
-            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, self.abs_gap())
+            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, self.abs_gap(),
+                             st.cpu_limit)
         self.milp = res
         if not res.status.feasible:
             self.previous = None

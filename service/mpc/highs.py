@@ -73,11 +73,13 @@ class HighsModel:
     # ------------------------------------------------------------------------------------------ solves
 
     def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
-                   mip_abs_gap: float = 0.0) -> MpcResult:
+                   mip_abs_gap: float = 0.0, cpu_limit: float | None = None) -> MpcResult:
         """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
 
         HiGHS stops at whichever of ``mip_rel_gap`` and ``mip_abs_gap`` (objective units) is met first; 0 leaves
-        the absolute one off (HiGHS' own default is 1e-6).
+        the absolute one off (HiGHS' own default is 1e-6). ``cpu_limit`` (s of this process's CPU time) stops
+        it from HiGHS' MIP interrupt callback, like the time limit (status ``time_limit``): unlike HiGHS' own
+        wall-clock limit it gives every solve the same work on a shared machine.
         """
         if self.mode != "milp":
             raise SolverError("this model has been switched to LP mode; build a new one for the MILP")
@@ -88,7 +90,20 @@ class HighsModel:
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
         h.setOptionValue("mip_abs_gap", float(mip_abs_gap) if mip_abs_gap > 0 else 1e-6)
-        return self._run(milp=True)
+        if cpu_limit is None:
+            return self._run(milp=True)
+        deadline = time.process_time() + cpu_limit
+
+        def interrupt(kind, message, out, data_in, user) -> None:
+            if time.process_time() > deadline:
+                data_in.user_interrupt = True
+
+        h.setCallback(interrupt, None)
+        h.startCallback(highspy.cb.kCallbackMipInterrupt)
+        try:
+            return self._run(milp=True)
+        finally:
+            h.stopCallback(highspy.cb.kCallbackMipInterrupt)
 
     def solve_relaxation(self, time_limit: float = 240.0) -> float:
         """The LP relaxation's optimum (integrality dropped): a proven lower bound on the MILP, -inf if not solved.

@@ -42,3 +42,11 @@ def test_the_relaxation_certificate_is_a_proven_one(tiny):
     strict = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=0.0, mip_abs_gap=0.0))
     gap = cert.objective - cert.bound
     assert (strict.by_relaxation(state, exact.integers) is None) == (gap > 0)
+
+
+def test_a_cpu_limit_stops_the_milp(beijing_state, beijing):
+    from service.mpc.results import SolveStatus
+    from service.mpc.solve import solve_milp
+
+    res = solve_milp(beijing, beijing_state, 600.0, 1e-9, cpu_limit=0.05)  # far less than the root LP needs
+    assert res.status in (SolveStatus.TIME_LIMIT, SolveStatus.TIME_LIMIT_NO_SOLUTION)
