@@ -45,7 +45,7 @@ def certify(result: MpcResult | None) -> Certificate:
     if result is None:
         return Certificate(SolveStatus.ERROR, math.nan, -math.inf)
     bound = -math.inf if result.dual_bound is None else float(result.dual_bound)
-    if not result.status.feasible:
+    if result.objective is None:
         return Certificate(result.status, math.nan, bound)
     obj = float(result.objective)
     if result.status == SolveStatus.OPTIMAL and not math.isfinite(bound):  # HiGHS closed the gap without reporting
@@ -74,7 +74,7 @@ def verify(network: Network, state: MpcState, integers: Integers, certificate: C
     """
     bad = []
     lp = solve_lp(network, state, integers)
-    if not lp.status.feasible:
+    if lp.objective is None:
         bad.append(f"the LP at the stored integers is {lp.status}")
     elif not math.isclose(lp.objective, certificate.objective, rel_tol=rel_tol, abs_tol=1e-6):
         bad.append(f"the LP at the stored integers gives {lp.objective!r}, the certificate says "

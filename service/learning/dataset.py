@@ -46,8 +46,8 @@ from service.learning.parallel import Executor, LocalExecutor
 from service.learning.reduction import ReductionSpec, state_vector
 from service.mpc.episode import EpisodeSpec, episode
 from service.mpc.results import SolveStatus
-from service.network.loader import load_case
 from service.network.demand import draw_scaling
+from service.network.loader import load_case
 
 MANIFEST = "dataset.json"
 FORMAT = "resched-dataset/2"
@@ -182,7 +182,7 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
 
     net = load_case(settings.case)
     settings.reduction.check(settings.horizon)
-    settings.labelling  # validates the start
+    LabelSettings(start=settings.start)  # refuses an unknown start before any work
     out.mkdir(parents=True, exist_ok=True)
     path = out / MANIFEST
     manifest: dict[str, Any] = {"format": FORMAT, "case": settings.case, "case_digest": net.digest, "settings": asdict(settings),

@@ -21,8 +21,8 @@ from service.mpc.episode import EpisodeController, NoSchedule, fallback, timed
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble, solve_milp
-from service.mpc.validation import check_state
 from service.mpc.state import Integers, MpcState
+from service.mpc.validation import check_state
 from service.network.case import Network
 
 STARTS = ("none", "previous", "ensemble", "both")
@@ -103,10 +103,10 @@ class CertifiedLabeller:
             self.start_source = cands[0][0] if cands else "none"
             return cands[0][1] if cands else None
         session = LpSession(self.network, state, self.threads)
-        best = None
+        best: tuple[float, str, Integers] | None = None
         for name, ints in cands:
             r = session.solve(ints, 10.0)
-            if r.status.feasible and (best is None or r.objective < best[0]):
+            if r.objective is not None and (best is None or r.objective < best[0]):
                 best = (r.objective, name, ints)
         self.start_source = best[1] if best else "none"
         return best[2] if best else None
@@ -131,14 +131,13 @@ class CertifiedLabeller:
         model = HighsModel(problem, self.threads)
         bound = model.solve_relaxation(st.time_limit)
         res = model.solve_fixed(start, st.time_limit)
-        if not res.status.feasible or not np.isfinite(bound):
+        obj = res.objective
+        if obj is None or not np.isfinite(bound):
             return None
-        tol = max(st.mip_rel_gap * abs(res.objective), self.abs_gap())
-        if res.objective - bound > tol:
+        if obj - bound > max(st.mip_rel_gap * abs(obj), self.abs_gap()):
             return None
-        gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
-        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
-                       build_time=build)
+        gap = max(obj - bound, 0.0) / max(abs(obj), 1e-9)
+        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, obj), build_time=build)
 
     def _control(self, state: MpcState):
         st = self.settings
@@ -153,7 +152,7 @@ class CertifiedLabeller:
             res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, self.abs_gap(),
                              st.cpu_limit)
         self.milp = res
-        if not res.status.feasible:
+        if res.integers is None or res.objective is None:  # no incumbent
             self.previous = None
             fb = fallback(self.network, state)
             if not fb.status.feasible:
@@ -161,5 +160,5 @@ class CertifiedLabeller:
                                                             f"{res.status}, the fallback LP {fb.status}")
             return fb.decision(), "fallback:keep_order", fb
         self.previous = (state.s0, res.integers)
-        self.previous_objective = float(res.objective)
+        self.previous_objective = res.objective
         return res.decision(), "milp", res
