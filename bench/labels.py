@@ -169,7 +169,6 @@ def run_new(cache: Path, settings: LabelSettings, name: str = "new", only: set |
             prev = _load(prev_path)["solved"] if prev_path.exists() else (
                 old[seed, step - 1]["solved"] if (seed, step - 1) in old else None)
             labeller.previous = (state.s0 - 1, prev.integers) if prev and prev.integers is not None else None
-            labeller.previous_objective = prev.objective if labeller.previous else 0.0
             if path.exists():
                 continue
             solved = _solve(labeller, state)

@@ -67,7 +67,7 @@ class DataSettings:
     mip_gap: float = 1e-3  # mip_rel_gap: where HiGHS stops
     segments: int = 4
     segment_length: int = 9
-    mip_abs_gap: float = 200.0  # objective units (capped per state, labeller.abs_gap); 0 = off
+    mip_abs_gap: float = 200.0  # objective units (capped per state by the LP relaxation, labeller.abs_gap); 0 = off
     max_gap: float = 5e-3  # certified gap of a label
     start: str = "previous"  # MIP start (service.learning.labeller.STARTS)
     models: str = "models"  # the ensemble of start "ensemble"/"both"

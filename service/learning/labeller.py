@@ -26,6 +26,7 @@ from service.mpc.validation import check_state
 from service.network.case import Network
 
 STARTS = ("none", "previous", "ensemble", "both")
+ABS_CAP = 0.8  # the absolute gap stays under this share of the label gap (labeller.abs_gap)
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class LabelSettings:
     time_limit: float = 300.0  # s of wall clock per MILP: a backstop
     cpu_limit: float | None = 10.0  # s of CPU per MILP: the limit that decides (the same work however loaded)
     mip_rel_gap: float = 1e-3
-    mip_abs_gap: float = 0.0  # objective units, capped per state (abs_gap); 0 = off (HiGHS' 1e-6)
+    mip_abs_gap: float = 0.0  # objective units, capped per state (abs_gap; needs relaxation); 0 = off
     max_gap: float = 5e-3  # certified gap of a label
     start: str = "previous"  # MIP start: one of STARTS
     models: str = "models"  # the ensemble for start "ensemble"/"both"
@@ -78,7 +79,6 @@ class CertifiedLabeller:
         self.settings = settings
         self.threads = threads
         self.previous: tuple[int, Integers] | None = None  # (s0, incumbent) of the last step
-        self.previous_objective = 0.0
         self.milp: MpcResult | None = None
         self.start_source = "none"  # where the last MIP start came from
         self.control: EpisodeController = timed(self._control)
@@ -111,17 +111,18 @@ class CertifiedLabeller:
         self.start_source = best[1] if best else "none"
         return best[2] if best else None
 
-    def abs_gap(self) -> float:
-        """The absolute gap of this step: ``mip_abs_gap``, but never more than half of ``max_gap`` times the
-        previous step's objective (consecutive objectives are close), so that a solve it stops is still a
-        label; 0 on an episode's first step."""
+    def abs_gap(self, bound: float) -> float:
+        """The absolute gap of this state: ``mip_abs_gap``, capped at ``ABS_CAP * max_gap * |bound|`` where
+        ``bound`` is the LP relaxation's (a lower bound on the optimum), so that a solve it stops always has a
+        certified gap under ``max_gap``: a label. 0 without a finite bound."""
         st = self.settings
-        if self.previous is None or not st.mip_abs_gap:
+        if not st.mip_abs_gap or not np.isfinite(bound):
             return 0.0
-        return min(st.mip_abs_gap, 0.5 * st.max_gap * abs(self.previous_objective))
+        return min(st.mip_abs_gap, ABS_CAP * st.max_gap * abs(bound))
 
-    def by_relaxation(self, state: MpcState, start: Integers) -> MpcResult | None:
-        """The start's LP with the LP relaxation as its bound, when that already meets the MILP's stopping rule.
+    def by_relaxation(self, state: MpcState, start: Integers | None) -> tuple[MpcResult | None, float]:
+        """The LP relaxation's bound, and the start's LP as a certified result if that bound already meets the
+        MILP's stopping rule (else None).
 
         Both are proven: the relaxation bounds the MILP from below, the start is a feasible MILP solution. On a
         midday state the relaxation is within 1e-4 of the optimum and the two LPs cost about half the MILP.
@@ -130,27 +131,28 @@ class CertifiedLabeller:
         problem, build = assemble(self.network, state)
         model = HighsModel(problem, self.threads)
         bound = model.solve_relaxation(st.time_limit)
+        if start is None or not np.isfinite(bound):
+            return None, bound
         res = model.solve_fixed(start, st.time_limit)
         obj = res.objective
-        if obj is None or not np.isfinite(bound):
-            return None
-        if obj - bound > max(st.mip_rel_gap * abs(obj), self.abs_gap()):
-            return None
+        if obj is None or obj - bound > max(st.mip_rel_gap * abs(obj), self.abs_gap(bound)):
+            return None, bound
         gap = max(obj - bound, 0.0) / max(abs(obj), 1e-9)
-        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, obj), build_time=build)
+        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, obj),
+                       build_time=build), bound
 
     def _control(self, state: MpcState):
         st = self.settings
         start = self._start(state)
-        res = None
-        if start is not None and st.relaxation:
+        res, bound = None, -np.inf
+        if st.relaxation:
             check_state(self.network, state)
-            res = self.by_relaxation(state, start)
+            res, bound = self.by_relaxation(state, start)
             if res is not None:
                 self.start_source += "+relaxation"
         if res is None:
-            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start, self.abs_gap(),
-                             st.cpu_limit)
+            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start,
+                             self.abs_gap(bound), st.cpu_limit)
         self.milp = res
         if res.integers is None or res.objective is None:  # no incumbent
             self.previous = None
@@ -160,5 +162,4 @@ class CertifiedLabeller:
                                                             f"{res.status}, the fallback LP {fb.status}")
             return fb.decision(), "fallback:keep_order", fb
         self.previous = (state.s0, res.integers)
-        self.previous_objective = res.objective
         return res.decision(), "milp", res

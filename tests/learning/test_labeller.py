@@ -35,13 +35,14 @@ def test_the_relaxation_certificate_is_a_proven_one(tiny):
     state = plant_for(tiny, 4).state(10)
     exact = solve_milp(tiny, state, 60.0, 1e-9)
     lab = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=1.0))  # accept whatever the relaxation proves
-    res = lab.by_relaxation(state, exact.integers)
+    res, bound = lab.by_relaxation(state, exact.integers)
     cert = certify(res)
     assert res is not None and verify(tiny, state, res.integers, cert) == []
     assert cert.bound <= exact.objective + 1e-6 and cert.objective >= exact.objective - 1e-6
     strict = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=0.0, mip_abs_gap=0.0))
     gap = cert.objective - cert.bound
-    assert (strict.by_relaxation(state, exact.integers) is None) == (gap > 0)
+    assert (strict.by_relaxation(state, exact.integers)[0] is None) == (gap > 0)
+    assert bound == cert.bound or bound == cert.objective  # the relaxation bound (or the incumbent where it passes)
 
 
 def test_a_cpu_limit_stops_the_milp(beijing_state, beijing):
@@ -50,3 +51,10 @@ def test_a_cpu_limit_stops_the_milp(beijing_state, beijing):
 
     res = solve_milp(beijing, beijing_state, 600.0, 1e-9, cpu_limit=0.05)  # far less than the root LP needs
     assert res.status in (SolveStatus.TIME_LIMIT, SolveStatus.TIME_LIMIT_NO_SOLUTION)
+
+
+def test_the_absolute_gap_never_loosens_a_label_past_the_label_gap(tiny):
+    lab = CertifiedLabeller(tiny, LabelSettings(mip_abs_gap=200.0, max_gap=5e-3))
+    assert lab.abs_gap(float("-inf")) == 0.0
+    assert lab.abs_gap(1e6) == 200.0  # large objectives: the setting itself
+    assert lab.abs_gap(257.0) <= 5e-3 * 257.0  # tiny's objective: capped under the label gap
