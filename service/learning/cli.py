@@ -96,8 +96,6 @@ def _executor(args):
 
 
 def run_generate(args) -> int:
-    import logging
-
     from service.learning.dataset import generate
 
     settings = DataSettings(args.case, args.steps, args.horizon, args.time_limit, args.mip_gap, args.segments,
@@ -105,12 +103,8 @@ def run_generate(args) -> int:
                             args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast,
                             args.cpu_limit)
     args.out.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(args.log or args.out / "generate.log")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(processName)s %(message)s"))
-    logger = logging.getLogger("resched.dataset")
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args))
+    manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args),
+                        log_file=(args.log or args.out / "generate.log").resolve())
     print(json.dumps(manifest["counts"]))
     return 0
 

@@ -97,9 +97,11 @@ def s0_bin(s0: int) -> str:
     return f"{lo}-{lo + BIN - 1}"
 
 
-def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
-    """One certified-label episode as arrays (runs in a worker)."""
-    settings, seed = job
+def run_episode(job: tuple) -> dict[str, np.ndarray]:
+    """One certified-label episode as arrays (runs in a worker); ``job`` is ``(settings, seed[, log file])``."""
+    settings, seed = job[0], job[1]
+    if len(job) > 2 and job[2] is not None:
+        _log_to(Path(job[2]))
     net = load_case(settings.case)
     scaling = draw_scaling(net, seed, settings.demand_low, settings.demand_high, settings.demand,
                            settings.demand_step)
@@ -133,6 +135,15 @@ def run_episode(job: tuple[DataSettings, int]) -> dict[str, np.ndarray]:
         "gap": np.array(gap, dtype=np.float32), "start": np.array(start), "solve_time": np.array(t, np.float32),
         "cpu": np.array(cpu, np.float32), "stage_cost": np.array(cost, np.float32),
         "s0": np.array(s0, dtype=np.int16), "multiplier": np.stack(mult).astype(np.float32)}
+
+
+def _log_to(path: Path) -> None:
+    """Per-step lines of a worker process into the generation's log file (appended, one line per write)."""
+    if not any(getattr(h, "baseFilename", None) == str(path.resolve()) for h in log.handlers):
+        handler = logging.FileHandler(path)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(processName)s %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
 
 
 def _counts(arrays: dict) -> dict:
@@ -176,8 +187,12 @@ def _write_manifest(out: Path, manifest: dict) -> None:
 
 
 def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, executor: Executor | None = None,
-             progress: bool = True) -> dict:
-    """Generate (or complete) a dataset of ``episodes`` episodes with seeds ``seed .. seed + episodes - 1``."""
+             progress: bool = True, log_file: Path | None = None) -> dict:
+    """Generate (or complete) a dataset of ``episodes`` episodes with seeds ``seed .. seed + episodes - 1``.
+
+    ``log_file`` gets a line per step and per shard, from every worker (``resched dataset generate`` passes
+    ``<out>/generate.log``).
+    """
     from tqdm import tqdm
 
     net = load_case(settings.case)
@@ -198,11 +213,13 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
         manifest["shards"] = old["shards"]
     seeds = [s for s in range(seed, seed + episodes)
              if not (shard_name(s) in manifest["shards"] and (out / shard_name(s)).exists())]
+    if log_file is not None:
+        _log_to(log_file)
     log.info("%s: %d of %d episodes to generate", out, len(seeds), episodes)
     executor = executor or LocalExecutor(1)
     t0, labelled = time.perf_counter(), 0
     bar = tqdm(total=len(seeds), desc="episodes", unit="ep", disable=not progress)
-    for _, arrays in executor.run(run_episode, [(settings, s) for s in seeds]):
+    for _, arrays in executor.run(run_episode, [(settings, s, log_file) for s in seeds]):
         s = int(arrays["seed"])
         digest = _write_shard(out / shard_name(s), arrays)
         counts = _counts(arrays)

@@ -123,3 +123,17 @@ def test_legacy_datasets_load_and_are_not_extended(tmp_path):
     (copy / dataset.MANIFEST).write_text(json.dumps(man))
     with pytest.raises(ValueError, match="only reads the old one; generate into a new --out"):
         generate(copy, dataset.DataSettings("beijing"), episodes=1, progress=False)
+
+
+def test_the_command_generates_certified_randomised_data_with_a_log(tmp_path):
+    from service.cli import main
+
+    out = tmp_path / "cli"
+    argv = ["dataset", "generate", "--case", "tiny", "--episodes", "2", "--steps", "3", "--horizon", "10",
+            "--segments", "2", "--segment-length", "5", "--out", str(out)]
+    assert main(argv) == 0
+    man = json.loads((out / dataset.MANIFEST).read_text())
+    assert man["format"] == dataset.FORMAT and man["settings"]["demand"] == "varying"  # the new default
+    assert man["settings"]["max_gap"] == 5e-3 and man["counts"]["labelled"] > 0
+    log = (out / "generate.log").read_text()
+    assert "episode_000001.npz: 3 steps" in log and "start previous" in log
