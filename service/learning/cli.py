@@ -56,6 +56,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     _parallel(g)
     g.set_defaults(func=run_generate)
 
+    su = ds_sub.add_parser("summary", help="counts per s0 bin and gap bucket, recomputed from the shards")
+    su.add_argument("data", type=Path, nargs="+")
+    su.set_defaults(func=run_summary)
+
     t = sub.add_parser("train", help="train every configuration of a grid on a dataset")
     t.add_argument("--data", type=Path, nargs="+", required=True,
                    help="dataset directories (several combine: same case, horizon and reduction, distinct seeds)")
@@ -106,6 +110,14 @@ def run_generate(args) -> int:
     manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args),
                         log_file=(args.log or args.out / "generate.log").resolve())
     print(json.dumps(manifest["counts"]))
+    return 0
+
+
+def run_summary(args) -> int:
+    from service.learning.dataset import summarise
+
+    for d in args.data:
+        print(json.dumps({"dataset": str(d)} | summarise(d)))
     return 0
 
 

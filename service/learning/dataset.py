@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from service.learning.certificate import bucket, certify
+from service.learning.certificate import GAP_BUCKETS, bucket, certify
 from service.learning.labeller import CertifiedLabeller, LabelSettings
 from service.learning.labels import encode
 from service.learning.parallel import Executor, LocalExecutor
@@ -164,9 +164,14 @@ def _counts(arrays: dict) -> dict:
             "solve_time": float(np.sum(arrays.get("solve_time", 0.0))), "cpu": float(np.sum(arrays.get("cpu", 0.0))),
             "aborted": bool(str(arrays.get("aborted", ""))),
             "by_s0_bin": {k: {"visited": v[0], "labelled": v[1]} for k, v in sorted(bins.items(), key=_bin_key)},
-            "by_gap": gaps,
+            "by_gap": _in_bucket_order(gaps),
             "demand": {"knots": np.round(np.asarray(arrays.get("scaling_knots", []), dtype=float), 4).tolist(),
                        "step": int(arrays.get("scaling_step", 0))}}
+
+
+def _in_bucket_order(gaps: dict[str, int]) -> dict[str, int]:
+    order = [bucket(hi) for hi in GAP_BUCKETS]
+    return {k: gaps[k] for k in order if k in gaps}
 
 
 def _bin_key(item) -> int:
@@ -250,7 +255,18 @@ def totals(manifest: dict) -> dict:
         for k, n in sh.get("by_gap", {}).items():
             gaps[k] = gaps.get(k, 0) + n
     return {"episodes": len(manifest["shards"])} | t | {
-        "by_s0_bin": dict(sorted(bins.items(), key=_bin_key)), "by_gap": gaps}
+        "by_s0_bin": dict(sorted(bins.items(), key=_bin_key)), "by_gap": _in_bucket_order(gaps)}
+
+
+def summarise(directory: Path) -> dict:
+    """The manifest's ``counts`` recomputed from the shards, with the s0 bins and gap buckets also for legacy
+    (format 1) datasets, whose manifests predate them (``resched dataset summary``)."""
+    man = json.loads((Path(directory) / MANIFEST).read_text())
+    shards = {}
+    for name in man["shards"]:
+        with np.load(Path(directory) / name) as z:
+            shards[name] = _counts({k: z[k] for k in z.files})
+    return {"format": man.get("format"), "counts": totals({"shards": shards})}
 
 
 def _keep(z, max_gap: float | None) -> np.ndarray:

@@ -118,6 +118,9 @@ def test_legacy_datasets_load_and_are_not_extended(tmp_path):
     assert man["format"] == "resched-dataset/1" and len(rec["x"]) == man["counts"]["labelled"]
     assert (rec["gap"] <= 1e-3).all()  # optimal at mip_rel_gap 1e-3: HiGHS' gap is their certificate
     assert len(load_records(legacy, max_gap=1e-4)["x"]) < len(rec["x"])
+    summary = dataset.summarise(legacy)["counts"]  # the bins and buckets its manifest predates
+    assert sum(b["labelled"] for b in summary["by_s0_bin"].values()) == summary["labelled"] == len(rec["x"])
+    assert list(summary["by_gap"]) == ["<= 0.01 %", "<= 0.1 %"]
     copy = tmp_path / "old"
     copy.mkdir()
     (copy / dataset.MANIFEST).write_text(json.dumps(man))
