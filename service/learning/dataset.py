@@ -12,6 +12,7 @@ A dataset directory holds ``dataset.json`` (case digest, settings, per-shard cou
     solve_time, cpu, stage_cost ``[S]`` float32, s0 ``[S]`` int16
     multiplier ``[S, M]`` float32                            demand multipliers at s0 (1 for nominal demand)
     scaling_knots ``[M, n]`` float32, scaling_step ``[]``     the episode's multiplier curve (DemandScaling)
+    forecast ``[]`` str                                      what the controller was told: realised or expected
     aborted ``[]`` str                                       why the episode stopped early ("" if it did not)
 
 Features are stored as float16 (relative error <= 5e-4, well inside what the min-max normalisation and the
@@ -124,7 +125,8 @@ def run_episode(job: tuple) -> dict[str, np.ndarray]:
                  on_step=on_step, scaling=scaling)
     aborted = "" if ep.stopped is None else str(ep.stopped.reason)  # even the fallback LP is infeasible
     head = {"seed": np.array(seed), "scaling_knots": scaling.knots.astype(np.float32),
-            "scaling_step": np.array(scaling.step), "aborted": np.array(aborted)}
+            "scaling_step": np.array(scaling.step), "forecast": np.array(settings.forecast),
+            "aborted": np.array(aborted)}
     if not rows:
         return head
     full, red, lab, ok, status, obj, bound, gap, start, t, cpu, cost, s0, mult = zip(*rows)

@@ -99,6 +99,7 @@ def test_shards_store_certificates_and_demand(tiny_data, tiny):
     assert z["full"].dtype == np.float16 and z["labels"].dtype == np.int8
     scaling = draw_scaling(tiny, 2, TINY.demand_low, TINY.demand_high, TINY.demand, TINY.demand_step)
     assert np.allclose(z["scaling_knots"], scaling.knots)
+    assert str(z["forecast"]) == TINY.forecast
     assert np.allclose(z["multiplier"], [scaling.at(tiny, s) for s in z["s0"]])
     assert man["shards"][shard_name(2)]["demand"]["knots"] == np.round(scaling.knots, 4).tolist()
 
