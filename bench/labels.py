@@ -267,6 +267,14 @@ def report(cache: Path, out: Path) -> dict:
         if keys:
             cand[name] = _summary([c[k]["solved"] for k in keys], [old[k]["state"].s0 for k in keys]) | {
                 "starts": {src: sum(c[k].get("start") == src for k in keys) for src in STARTS}}
+    variants = {}
+    for d in sorted(cache.glob("new-*")):
+        v = _cached(cache, d.name)
+        keys = sorted(set(v) & set(old))
+        if keys:
+            s = _summary([v[k]["solved"] for k in keys], [old[k]["state"].s0 for k in keys])
+            o_v = _summary([old[k]["solved"] for k in keys], [old[k]["state"].s0 for k in keys])
+            variants[d.name] = s | {"old_labels_per_cpu_hour_same_states": o_v["labels_per_cpu_hour"]}
     ref = _cached(cache, "reference")
     agreement = []
     for k in sorted(ref):
@@ -285,6 +293,7 @@ def report(cache: Path, out: Path) -> dict:
         "episodes": [{"seed": s, "s0": x} for s, x in EPISODES], "steps": STEPS,
         "old": {"settings": OLD | {"labels": "optimal only"}} | o,
         "new": {"settings": asdict(NEW)} | n,
+        "variants": variants,
         "candidates": {"steps": list(CANDIDATE_STEPS), "wall_time_limit_s": CANDIDATE_WALL_LIMIT} | cand,
         "agreement": {"reference": REFERENCE, "states": agreement},
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
@@ -302,11 +311,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path, default=Path(".cache/bench-labels"))
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--candidates", nargs="*", default=None, help="only these candidates (default: all)")
+    ap.add_argument("--cpu-limit", type=float, default=None, help="new: a variant with this CPU limit")
     args = ap.parse_args(argv)
     if args.stage in ("old", "all"):
         run_old(args.cache)
     if args.stage in ("new", "all"):
-        run_new(args.cache, NEW)
+        if args.cpu_limit is None:
+            run_new(args.cache, NEW)
+        else:  # a variant of the new pipeline, kept apart (e.g. to choose the default)
+            run_new(args.cache, replace(NEW, cpu_limit=args.cpu_limit), f"new-cpu{args.cpu_limit:g}")
     if args.stage in ("candidates", "all"):
         run_candidates(args.cache, args.candidates)
     if args.stage in ("reference", "all"):
