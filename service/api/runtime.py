@@ -20,6 +20,7 @@ from service.control.registry import ModelRegistry, ModelState, Served
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.mpc.state import MpcState
+from service.mpc.validation import Tolerances
 from service.network.case import Network
 from service.network.demand import expected_rates
 from service.network.loader import load_case
@@ -47,7 +48,8 @@ class Runtime:
         self.registry = ModelRegistry(
             self.network, s.models_dir,
             ControlConfig(budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k,
-                          highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests),
+                          highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests,
+                          tolerances=Tolerances(operating_s=s.state_tolerance_s, pax=s.state_tolerance_pax)),
             warm_state=self._warm_state, predictor=predictor, torch_threads=s.torch_threads,
             on_loaded=self._on_loaded)
         self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")

@@ -27,7 +27,7 @@ from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
-from service.mpc.validation import check_state
+from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
@@ -51,6 +51,7 @@ class ControlConfig:
     top_k: int = 1
     highs_threads: int = 1
     warm_across_requests: bool = True
+    tolerances: Tolerances = Tolerances()  # slack of the state validator's rules (RESCHED_STATE_TOLERANCE_*)
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ class Controller:
         clock, cfg = self.clock, self.config
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
-        check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        check_state(self.network, state, cfg.tolerances)  # the one validation of this state: StateError on misuse
         t_valid = clock()
         problem, _ = assemble(self.network, state)
         session = LpSession.assembled(problem, cfg.highs_threads)

@@ -1,23 +1,24 @@
 import copy
-import time
 import json
+import time
 
 import numpy as np
 import pytest
 
-from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
-from tests.control.control_support import FixedPredictor
 from service.api.codec import decision_from_body, integers_from_body, state_to_body
 from service.api.version import API_VERSION
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
+from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from tests.control.control_support import FixedPredictor
 
 PROBLEM = "application/problem+json"
 
 
-def post(client, body, **kw):
-    return client.post("/reschedule", content=json.dumps(body), headers={"content-type": "application/json"} | kw)
+def post(client, body, params=None, **kw):
+    return client.post("/reschedule", content=json.dumps(body), params=params,
+                       headers={"content-type": "application/json"} | kw)
 
 
 def test_reschedule_answers_a_plant_state(client, tiny):
@@ -63,7 +64,7 @@ def test_infeasible_state_is_a_200_with_the_reason(client, tiny):
     (lambda ln: ln["units"][0].__setitem__(0, 9), "lines[0] (T1).units[0][0]"),
     (lambda ln: ln["rates"][4].pop(), "lines[0] (T1).rates[4]"),
     (lambda ln: ln.__setitem__("line", "XX"), "lines[0] (XX).line"),
-    (lambda ln: ln.__setitem__("depot", -1), "lines[0] (T1).depot"),
+    (lambda ln: ln.__setitem__("depot", -100), "lines[0] (T1).depot"),
     (lambda ln: ln.__setitem__("extra", 1), "lines[0] (T1).extra"),
 ])
 def test_bad_state_is_422_naming_line_field_index(client, tiny, mutate, field):
@@ -210,14 +211,14 @@ def test_previous_plan_survives_a_restart(tmp_path, database_url, tiny):
     plant = Plant(tiny, scenario(tiny, spec)[0], spec.s0, spec.depot)
     with make_client(tmp_path, database_url, predictor=FixedPredictor(tiny, [1])) as c:
         wait_ready(c)
-        first = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+        first = post(c, state_to_body(tiny, plant.state(HORIZON)), {"internals": "true"}).json()
     assert first["provenance"]["source"] == "network:0"
     plant.apply(decision_from_body(tiny, first))
     expected = shifted_plan(tiny, integers_from_body(tiny, first), HORIZON)
     assert not same_plan(expected, initial_plan(tiny, HORIZON))  # else a restored plan looks like none
     with make_client(tmp_path, database_url) as c:  # no ensemble now: straight to the fallback ladder
         wait_ready(c)
-        second = post(c, state_to_body(tiny, plant.state(HORIZON))).json()
+        second = post(c, state_to_body(tiny, plant.state(HORIZON)), {"internals": "true"}).json()
     assert second["s0"] == first["s0"] + 1 and second["provenance"]["source"] == "fallback:shift"
     assert same_plan(integers_from_body(tiny, second), expected)
 
