@@ -8,11 +8,13 @@ and point at ``/openapi.json``, instead of rendering blank.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.params import Depends
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -38,14 +40,16 @@ def _missing(page: str) -> HTMLResponse:
         f'<a href="/openapi.json">/openapi.json</a>; docs/service.md describes the API.</p>', status_code=200)
 
 
-def install(app: FastAPI) -> None:
-    """Add ``/docs`` and ``/redoc`` (create the app with ``docs_url=None, redoc_url=None``)."""
+def install(app: FastAPI, dependencies: Sequence[Depends] = ()) -> None:
+    """Add ``/docs`` and ``/redoc`` (create the app with ``docs_url=None, redoc_url=None``); ``dependencies``
+    guard both pages (the read key, when reads are protected). The static assets are public: they hold no data."""
     root = asset_dir()
+    guard = list(dependencies)
     if root is not None:
         app.mount(ASSETS, StaticFiles(directory=root), name="docs-assets")
     title = f"{app.title} {app.version}"
 
-    @app.get("/docs", include_in_schema=False)
+    @app.get("/docs", include_in_schema=False, dependencies=guard)
     def swagger() -> HTMLResponse:
         if root is None:
             return _missing("Swagger UI")
@@ -54,7 +58,7 @@ def install(app: FastAPI) -> None:
                                    swagger_css_url=f"{ASSETS}/swagger-ui.css",
                                    swagger_favicon_url=f"{ASSETS}/favicon.png")
 
-    @app.get("/redoc", include_in_schema=False)
+    @app.get("/redoc", include_in_schema=False, dependencies=guard)
     def redoc() -> HTMLResponse:
         if root is None:
             return _missing("ReDoc")

@@ -10,7 +10,7 @@ from service.api.version import API_VERSION
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
-from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
+from tests.api.api_support import HORIZON, KEY, make_client, plant_body, wait_ready
 from tests.control.control_support import FixedPredictor
 
 PROBLEM = "application/problem+json"
@@ -27,7 +27,8 @@ def test_reschedule_answers_a_plant_state(client, tiny):
     b = r.json()
     assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
     assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
-    assert set(b["timings"]) == {"convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
+    assert set(b["timings"]) == {"queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist",
+                                 "total"}
     P = tiny.lines[0].platforms
     line = b["schedule"]["lines"][0]
     assert np.shape(line["departure"]) == (P, HORIZON) and np.shape(line["departure_iso"]) == (P, HORIZON)
@@ -114,9 +115,28 @@ def test_api_key(keyed_client, tiny):
     assert post(keyed_client, body).status_code == 401
     r = post(keyed_client, body, **{"x-api-key": "wrong"})
     assert r.status_code == 401 and r.json()["type"] == "/problems/unauthorized"
-    assert post(keyed_client, body, **{"x-api-key": "s3cret"}).status_code == 200
-    assert post(keyed_client, body, authorization="Bearer s3cret").status_code == 200
-    assert keyed_client.get("/network").status_code == 200  # reads stay open by default
+    ok = post(keyed_client, body, **{"x-api-key": KEY})
+    assert ok.status_code == 200
+    assert post(keyed_client, body, authorization=f"Bearer {KEY}").status_code == 200
+    sid = ok.json()["schedule_id"]
+    for path in ("/network", "/models", f"/schedules/{sid}", f"/schedules/{sid}/diagram.svg", "/openapi.json", "/docs"):
+        assert keyed_client.get(path).status_code == 401, f"{path} open without the key"
+        assert keyed_client.get(path, headers={"x-api-key": KEY}).status_code == 200, path
+    for path in ("/healthz", "/readyz", "/metrics"):  # probes and scrapers carry no key
+        assert keyed_client.get(path).status_code == 200, path
+
+
+def test_reads_can_be_opened(tmp_path, database_url):
+    with make_client(tmp_path, database_url, api_key=KEY, protect_reads=False) as c:
+        wait_ready(c)
+        assert c.get("/network").status_code == 200 and c.get("/openapi.json").status_code == 200
+
+
+def test_models_shows_no_absolute_path(client):
+    text = client.get("/models").text
+    body = client.get("/models").json()
+    assert body["models_dir"] == "no-models" and "no-models" in body["reason"]
+    assert str(client.app.state.runtime.settings.models_dir) not in text and "/tmp" not in text
 
 
 def test_body_limit(tmp_path, database_url, tiny):
@@ -129,12 +149,14 @@ def test_body_limit(tmp_path, database_url, tiny):
 
 def test_overload_is_429(client, tiny):
     rt = client.app.state.runtime
-    rt.inflight = rt.settings.max_concurrency
+    adm = rt.admission
+    adm.running, adm.queue_size = adm.workers, 0  # every worker busy and no room to wait
     try:
         r = post(client, plant_body(tiny))
     finally:
-        rt.inflight = 0
+        adm.running, adm.queue_size = 0, rt.settings.queue_size
     assert r.status_code == 429 and r.json()["type"] == "/problems/overloaded" and "retry-after" in r.headers
+    assert r.json()["reason"] == "queue_full"
 
 
 def test_reference_endpoints(client, tiny):
@@ -225,3 +247,25 @@ def test_previous_plan_survives_a_restart(tmp_path, database_url, tiny):
 
 def same_plan(a, b) -> bool:
     return all(np.array_equal(x, y) for x, y in zip(a.units + a.order, b.units + b.order))
+
+
+def test_an_http_400_on_reschedule_is_a_counted_problem():
+    """A request Starlette itself refuses with 400 (today's bodies that cannot be read are 422 invalid-request,
+    see test_contract) is answered as problem+json and counted as outcome ``bad_request``."""
+    import asyncio
+
+    from starlette.exceptions import HTTPException
+    from starlette.requests import Request
+
+    from service.api import problems
+    from service.observability import metrics
+
+    request = Request({"type": "http", "method": "POST", "path": "/reschedule", "headers": [], "query_string": b"",
+                       "state": {}})
+    before = metrics.requests_total.labels("bad_request")._value.get()
+    r = asyncio.run(problems._http(request, HTTPException(400, "malformed")))
+    assert r.status_code == 400 and r.media_type == PROBLEM
+    assert json.loads(r.body)["type"] == "/problems/bad-request"
+    assert metrics.requests_total.labels("bad_request")._value.get() == before + 1
+
+
