@@ -72,8 +72,15 @@ class HighsModel:
 
     # ------------------------------------------------------------------------------------------ solves
 
-    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None) -> MpcResult:
-        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start)."""
+    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
+                   mip_abs_gap: float = 0.0, cpu_limit: float | None = None) -> MpcResult:
+        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
+
+        HiGHS stops at whichever of ``mip_rel_gap`` and ``mip_abs_gap`` (objective units) is met first; 0 leaves
+        the absolute one off (HiGHS' own default is 1e-6). ``cpu_limit`` (s of this process's CPU time) stops
+        it from HiGHS' MIP interrupt callback, like the time limit (status ``time_limit``): unlike HiGHS' own
+        wall-clock limit it gives every solve the same work on a shared machine.
+        """
         if self.mode != "milp":
             raise SolverError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
@@ -82,7 +89,36 @@ class HighsModel:
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
-        return self._run(milp=True)
+        h.setOptionValue("mip_abs_gap", float(mip_abs_gap) if mip_abs_gap > 0 else 1e-6)
+        if cpu_limit is None:
+            return self._run(milp=True)
+        deadline = time.process_time() + cpu_limit
+
+        def interrupt(kind, message, out, data_in, user) -> None:
+            if time.process_time() > deadline:
+                data_in.user_interrupt = True
+
+        h.setCallback(interrupt, None)
+        h.startCallback(highspy.cb.kCallbackMipInterrupt)
+        try:
+            return self._run(milp=True)
+        finally:
+            h.stopCallback(highspy.cb.kCallbackMipInterrupt)
+
+    def solve_relaxation(self, time_limit: float = 240.0) -> float:
+        """The LP relaxation's optimum (integrality dropped): a proven lower bound on the MILP, -inf if not solved.
+
+        Leaves the model relaxed: :meth:`solve_fixed` then fixes integers warm from the relaxation's basis.
+        """
+        if self.mode == "milp":
+            idx = self.problem.integer.astype(np.int32)
+            self.highs.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
+            self.mode = "relaxed"
+        self.highs.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        self.highs.run()
+        if self.highs.getModelStatus() != _HS.kOptimal:
+            return -np.inf
+        return float(self.highs.getInfo().objective_function_value)
 
     def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
         """Solve the LP with ``integers`` fixed; a second call re-solves warm from the previous basis."""
@@ -126,10 +162,11 @@ class HighsModel:
         iterations = int(info.simplex_iteration_count)
         gap = float(info.mip_gap) if milp else None
         nodes = int(info.mip_node_count) if milp else None
+        bound = float(info.mip_dual_bound) if milp else None
         if not status.feasible:
-            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
+            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes, dual_bound=bound)
         x = np.asarray(h.getSolution().col_value)
         lines, found = schedule(self.problem, x)
         ints = integers if integers is not None else found
         return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
-                         primal=x)
+                         dual_bound=bound, primal=x)
