@@ -59,8 +59,10 @@ def _replay(stored: dict) -> dict:
     return stored | {"replayed": True}
 
 
-def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[dict, ControlResult | None]:
+def handle(sv: Serving, req: RescheduleRequest, received_at: datetime,
+           queued: float = 0.0) -> tuple[dict, ControlResult | None]:
     """The response body of ``req`` (and the control result when computed here, for the shadow check).
+    ``queued``: the seconds it waited for a worker (reported in ``timings.queue``).
 
     Catches only what it answers: a state the validator refuses (422) and a storage failure (503).
     """
@@ -75,7 +77,7 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[
         if found is not None and found.conflict:
             raise _conflict(req.request_id)
         if found is not None and found.response is not None:
-            metrics.requests_total.labels("ok" if found.response.get("status") == "ok" else "infeasible").inc()
+            metrics.requests_total.labels(_outcome(found.response)).inc()
             return _replay(found.response), None
     state = to_state(sv.network, req, sv.horizon, sv.expected)
     t_convert = time.perf_counter() - t0
@@ -83,7 +85,7 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[
         cr = sv.controller.decide(state)
     except StateError as exc:  # the validator's violations, named by the request's line index
         raise invalid_state(req, exc) from exc
-    timings = {"convert": t_convert} | cr.timings
+    timings = {"queue": queued, "convert": t_convert} | cr.timings
     schedule_id = uuid.uuid4().hex
     day = req.service_day or sv.network.clock.service_day(received_at)
     response = response_body(sv.network, state, cr, schedule_id, req.request_id, day, sv.ensemble_size,
@@ -96,11 +98,11 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[
     except StorageError as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
-    timings["total"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t0 + queued
     if stored.conflict:
         raise _conflict(str(req.request_id))  # only a request id can conflict
     if stored.decision_id != schedule_id and stored.response is not None:  # a concurrent duplicate was first
-        metrics.requests_total.labels("ok" if stored.response.get("status") == "ok" else "infeasible").inc()
+        metrics.requests_total.labels(_outcome(stored.response)).inc()
         return _replay(stored.response), None
     _observe(cr, timings)
     response["timings"] = {k: round(float(v), 6) for k, v in timings.items()}
@@ -114,9 +116,20 @@ def _storage(exc: Exception) -> ProblemError:
                         {"Retry-After": "1"})
 
 
+def _outcome(response: dict) -> str:
+    """The metrics outcome of a stored answer: its status (ok, infeasible, budget_exhausted)."""
+    status = response.get("status")
+    return status if status in metrics.OUTCOMES else "error"
+
+
 def _observe(cr: ControlResult, timings: dict) -> None:
     ok = cr.status == ControlStatus.OK
-    metrics.requests_total.labels("ok" if ok else "infeasible").inc()
+    metrics.requests_total.labels(cr.status.value).inc()
+    if not ok:
+        log.warning("no schedule: %s (%s)", cr.status.value, cr.reason)
+    for a in cr.attempts:  # a network or solver that raised: answered by the next rung, but worth a look
+        if a.status.startswith("error"):
+            log.warning("%s failed: %s", a.source, a.status)
     for stage, v in timings.items():
         metrics.stage_seconds.labels(stage).observe(v)
     metrics.ensemble_attempts.observe(cr.networks_tried)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import re
+import time
 from datetime import datetime, timezone
 from typing import Annotated
 
@@ -12,17 +13,20 @@ from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
 from service.api import reschedule as usecase
+from service.api.admission import Refused
 from service.api.codec import network_body
 from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.problems import TYPES, ProblemError, responses
+from service.api.request_log import note
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
-from service.api.schemas import Health, ModelsOut, NetworkOut, ProblemType, Readiness, RescheduleRequest
+from service.api.schemas import Health, ModelsOut, NetworkOut, ProblemType, Readiness, ReloadOut, RescheduleRequest
 from service.api.strict import StrictJSONRoute
 from service.api.svg import diagram
 from service.api.version import API_VERSION
 from service.api.views import View, render
 from service.control.controller import ControlStatus
+from service.control.registry import ReloadBusy
 from service.observability import metrics
 
 router = APIRouter(route_class=StrictJSONRoute)
@@ -43,34 +47,56 @@ def _not_ready(rt: Runtime) -> ProblemError:
                         {"Retry-After": "1"})
 
 
+def _overloaded(exc: Refused) -> ProblemError:
+    return ProblemError(429, "overloaded", "Too many requests waiting", exc.detail, "overloaded",
+                        {"Retry-After": str(exc.retry_after)}, reason=exc.reason)
+
+
 def admit(rt: RuntimeDep) -> None:
-    """Refuse at once (before the body is parsed) when every control worker is busy."""
-    if rt.inflight >= rt.settings.max_concurrency:
-        raise ProblemError(429, "overloaded", "Too many requests in flight",
-                           f"{rt.inflight} control calls are running (limit {rt.settings.max_concurrency}); retry",
-                           "overloaded", {"Retry-After": "1"})
+    """Refuse at once (before the body is parsed) when the admission queue is full."""
+    try:
+        rt.admission.check()
+    except Refused as exc:
+        raise _overloaded(exc) from None
+
+
+def stream_of(request: Request, req: RescheduleRequest) -> str | None:
+    """The dispatch stream a request names (a ``stream`` field, or the ``X-Resched-Stream`` header), if any."""
+    return getattr(req, "stream", None) or request.headers.get("x-resched-stream")
 
 
 @router.post("/reschedule", dependencies=[WriteAuth, Depends(admit)], response_model=None, tags=["control"],
              operation_id="reschedule", response_class=FastJSONResponse,
              responses={200: ANSWER} | responses(401, 409, 413, 422, 429, 503))
-async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, view: ViewQuery = View.FULL,
+async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Request, view: ViewQuery = View.FULL,
                           internals: InternalsQuery = False) -> FastJSONResponse:
     """Reschedule the network from this state: the decision to apply now and the whole window.
 
     Every answer is stored before it is sent (``GET /schedules/{id}``); an answer of 1 KB or more is gzip-compressed
-    when the client sends ``Accept-Encoding: gzip``.
+    when the client sends ``Accept-Encoding: gzip``. Waits in the admission queue (FIFO) while every solver worker
+    is busy; 429 only when the queue is full or the wait passes ``RESCHED_QUEUE_WAIT_S``.
     """
-    if rt.state != ModelState.READY or rt.controller is None:
+    note(request, request_id=req.request_id, stream=stream_of(request, req))
+    if rt.state != ModelState.READY or rt.registry.current is None:
         raise _not_ready(rt)
-    admit(rt)
-    rt.inflight += 1
+    try:
+        waited = await rt.admission.acquire()
+    except Refused as exc:
+        raise _overloaded(exc) from None
+    t = time.perf_counter()
     try:
         loop = asyncio.get_running_loop()
-        sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, rt.controller, len(rt.ensemble))
-        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc))
+        # Read once, after the wait: a reload swaps it, and this request keeps the set it started on.
+        served = rt.registry.current
+        assert served is not None  # once ready, a set is always served (a failed reload keeps the old one)
+        sv = usecase.Serving(rt.network, rt.expected, rt.settings.horizon, rt.repo, served.controller,
+                             len(served.predictor))
+        body, cr = await loop.run_in_executor(rt.executor, usecase.handle, sv, req, datetime.now(timezone.utc),
+                                              waited)
     finally:
-        rt.inflight -= 1
+        rt.admission.release(time.perf_counter() - t)
+    note(request, schedule_id=body.get("schedule_id"), source=(body.get("provenance") or {}).get("source"),
+         outcome=body.get("status"), queue_ms=round(waited * 1000, 1), replayed=body.get("replayed", False))
     task = None
     if (rt.settings.shadow_milp and cr is not None and cr.status == ControlStatus.OK
             and rt.shadow_slot.acquire(blocking=False)):
@@ -124,9 +150,34 @@ def get_network(rt: RuntimeDep) -> NetworkOut:
 def get_models(rt: RuntimeDep) -> ModelsOut:
     """The ensemble: lifecycle state, version, size and manifest. Size 0: every request uses the fallback ladder."""
     ens = rt.ensemble
-    return ModelsOut(api_version=API_VERSION, state=rt.state.value, error=rt.error, version=ens.version,
-                     size=len(ens), empty=len(ens) == 0, reason=getattr(ens, "reason", None),
-                     models_dir=str(rt.settings.models_dir), manifest=ens.manifest)
+    return ModelsOut(api_version=API_VERSION, state=rt.state.value, error=rt.public(rt.error), version=ens.version,
+                     size=len(ens), empty=len(ens) == 0, reason=rt.public(getattr(ens, "reason", None)),
+                     models_dir=rt.settings.models_dir.name, reload=_reload_body(rt), manifest=ens.manifest)
+
+
+def _reload_body(rt: Runtime) -> ReloadOut | None:
+    r = rt.registry.last_reload
+    if r is None:
+        return None
+    return ReloadOut(result="ok" if r.ok else "failed", at=r.at.isoformat(timespec="seconds"), version=r.version,
+                     error=rt.public(r.error), seconds=round(r.seconds, 3))
+
+
+@router.post("/models/reload", dependencies=[WriteAuth], tags=["reference"], operation_id="reloadModels",
+             response_model=ModelsOut, responses=responses(401, 409, 422))
+async def reload_models(rt: RuntimeDep) -> ModelsOut:
+    """Load the models directory again, verify and warm the new set, and switch to it atomically. The old set
+    keeps serving when the new one fails (422 with the error; also in GET /models and resched_model_reload_failed).
+    SIGHUP does the same."""
+    try:
+        outcome = await asyncio.get_running_loop().run_in_executor(None, rt.reload)
+    except ReloadBusy as exc:
+        raise ProblemError(409, "reload-in-progress", "A model reload is running", str(exc)) from None
+    if not outcome.ok:
+        raise ProblemError(422, "reload-failed", "The new model set was not loaded",
+                           f"{rt.public(outcome.error)}; still serving {rt.ensemble.version}",
+                           serving=rt.ensemble.version)
+    return get_models(rt)
 
 
 @router.get("/problems/{slug}", tags=["reference"], operation_id="getProblemType", response_model=ProblemType,
@@ -156,7 +207,7 @@ def readyz(rt: RuntimeDep) -> JSONResponse:
     ok = rt.state == ModelState.READY and db
     metrics.ready.set(1 if ok else 0)
     return JSONResponse({"api_version": API_VERSION, "ready": ok, "models": rt.state.value, "database": db,
-                         "error": rt.error}, status_code=200 if ok else 503)
+                         "error": rt.public(rt.error)}, status_code=200 if ok else 503)
 
 
 @router.get("/metrics", tags=["operations"], operation_id="metrics", response_class=Response,

@@ -3,20 +3,26 @@
 The model lifecycle is :class:`service.control.registry.ModelRegistry` (``loading -> warming -> ready`` or
 ``failed``); the runtime runs its ``load()`` in a thread started by the lifespan so the server answers
 ``/healthz`` and ``/readyz`` (false) while models load, and gives it the warm-up state (the plant's, at a
-drawn episode start, so the first request is not cold) and what to do once loaded (export the version,
-restore the previous plan).
+drawn episode start, so the first request is not cold) and what to do once loaded (restore the previous
+plan). :meth:`Runtime.reload` (``POST /models/reload``, SIGHUP) loads the directory again while the current
+set serves and switches only when the new set verified and warmed.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import logging
+import re
+import subprocess
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from datetime import timedelta
 
+from service.api.admission import Admission
 from service.api.codec import integers_from_body
 from service.control.controller import ControlConfig
 from service.control.predictor import Predictor
-from service.control.registry import ModelRegistry, ModelState, Served
+from service.control.registry import ModelRegistry, ModelState, Reload, Served
 from service.mpc.episode import EpisodeSpec
 from service.mpc.plant import Plant
 from service.mpc.state import MpcState
@@ -25,12 +31,29 @@ from service.network.case import Network
 from service.network.demand import expected_rates
 from service.network.loader import load_case
 from service.observability import metrics
-from service.settings import Settings
+from service.settings import REPO, Settings
 from service.storage.database import make_engine, ping, sessions
 from service.storage.migrate import upgrade
 from service.storage.repository import Repository
 
 log = logging.getLogger("resched")
+ABSOLUTE = re.compile(r"(?<![\w.:/])/(?:[\w.\-]+/)+[\w.\-]*")  # a POSIX path from the root (not inside a URL)
+
+
+def package_version() -> str:
+    try:
+        return importlib.metadata.version("resched")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def source_revision() -> str:
+    """The git commit of the checkout the code runs from, or ``unknown`` (an installed image has no .git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip()[:40] if out.returncode == 0 and out.stdout.strip() else "unknown"
 
 __all__ = ["ModelState", "Runtime"]
 
@@ -43,7 +66,7 @@ class Runtime:
         self.settings = settings
         self.network = network or load_case(s.case)
         self.expected = expected_rates(self.network)
-        self.engine = make_engine(s.url)
+        self.engine = make_engine(s.url, s.sqlite_synchronous)
         self.repo = Repository(sessions(self.engine))
         self.registry = ModelRegistry(
             self.network, s.models_dir,
@@ -55,7 +78,9 @@ class Runtime:
         self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")
         self.shadow_executor = ThreadPoolExecutor(1, thread_name_prefix="shadow")
         self.shadow_slot = threading.BoundedSemaphore(1)  # at most one shadow MILP queued or running
-        self.inflight = 0
+        self.admission = Admission(settings.max_concurrency, settings.queue_size, settings.queue_wait_s)
+        self.version = package_version()
+        self.revision = settings.revision or source_revision()
         self._loader: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -83,17 +108,31 @@ class Runtime:
     def migrate(self) -> None:
         if self.settings.migrate_on_startup:
             upgrade(self.engine)
+            log.info("database %s migrated to head", self.engine.url.render_as_string(hide_password=True))
 
     def start(self) -> None:
-        """Load and warm the models in the background."""
+        """Load and warm the models in the background; start the retention thread when retention is set."""
         self._loader = threading.Thread(target=self._load, name="model-loader", daemon=True)
         self._loader.start()
+        if self.settings.retention_days is not None:
+            age = timedelta(days=self.settings.retention_days)
+            threading.Thread(target=self._retain, args=(age,), name="retention", daemon=True).start()
+
+    def _retain(self, age: timedelta) -> None:
+        """Every ``retention_interval_s`` (first at start-up), delete what is older than ``age``."""
+        while not self._stop.is_set():
+            try:
+                metrics.retention_deleted_total.inc(self.repo.prune(age))
+            except Exception as exc:  # noqa: BLE001 - retention must never stop serving; it retries next period
+                log.warning("retention run failed: %s: %s", type(exc).__name__, exc)
+            self._stop.wait(self.settings.retention_interval_s)
 
     def _load(self) -> None:
         try:
             if self._stop.wait(self.settings.warm_delay_s):
                 return
             self.registry.load()
+            self._export()
         finally:
             self.refresh_ready()
 
@@ -103,8 +142,27 @@ class Runtime:
         return Plant(self.network, self.expected, spec.s0, spec.depot).state(self.settings.horizon)
 
     def _on_loaded(self, served: Served) -> None:
-        metrics.model_loaded.labels(served.predictor.version).set(1)
         self._restore_previous_plan(served)
+
+    def _export(self) -> None:
+        """Export what serves now (after a load or reload): the model version and the build info."""
+        current = self.registry.current
+        if current is not None:
+            metrics.set_model_loaded(current.predictor.version)
+            metrics.set_build_info(self.version, self.revision, current.predictor.version)
+            log.info("models %s serve: %d networks from %s", current.predictor.version, len(current.predictor),
+                     self.settings.models_dir.name)
+
+    def reload(self) -> Reload:
+        """Load, verify and warm the models directory again and switch to it (POST /models/reload, SIGHUP);
+        the old set keeps serving if the new one fails. Raises ``ReloadBusy`` while a reload runs."""
+        outcome = self.registry.reload()
+        metrics.model_reloads_total.labels("ok" if outcome.ok else "failed").inc()
+        metrics.model_reload_failed.set(0 if outcome.ok else 1)
+        if outcome.ok:
+            self._export()
+        self.refresh_ready()
+        return outcome
 
     def _restore_previous_plan(self, served: Served) -> None:
         """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
@@ -119,6 +177,16 @@ class Runtime:
             return
         served.controller.restore(int(body["s0"]), integers, self.settings.horizon)
         log.info("previous plan restored from the decision for s0=%d", body["s0"])
+
+    def public(self, text: str | None) -> str | None:
+        """``text`` (an error or reason) without the server's absolute paths: the models directory is named by
+        its last component, anything else under the filesystem root by its file name."""
+        if text is None:
+            return None
+        models = str(self.settings.models_dir.resolve())
+        text = text.replace(models, self.settings.models_dir.name).replace(str(self.settings.models_dir),
+                                                                         self.settings.models_dir.name)
+        return ABSOLUTE.sub(lambda m: m.group(0).rsplit("/", 1)[-1], text)
 
     def db_ok(self) -> bool:
         return ping(self.engine)

@@ -121,6 +121,7 @@ class Provenance(_Out):
 
 
 class Timings(_Out):
+    queue: float | None = Field(None, description="wait in the admission queue for a solver worker (s)")
     convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
     # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
     validate_s: float = Field(alias="validate", description="the validator on the state (s)")
@@ -136,7 +137,7 @@ class LineDecision(_Out):
     line: str
     trip: list[TripId] = Field(description="the trip leaving each platform now (local service 2); axes [P]")
     departure: list[float] = Field(description="departure of that trip from platform p (s from the time origin, "
-                                               "rounded to 1e-8 s); axes [P]")
+                                               "rounded to 1e-3 s); axes [P]")
     departure_iso: list[Iso] = Field(description="the same as local ISO 8601 times with UTC offset; axes [P]")
     arrival: list[float] = Field(description="arrival (s); axes [P]")
     running: list[float] = Field(description="running time to p+1 (s); axes [P]")
@@ -148,7 +149,7 @@ class LineScheduleOut(_Out):
     line: str
     first_service: list[int] = Field(description="global service index of local service 0 per platform; axes [P]")
     trip: list[list[TripId]] = Field(description="trip id of the run serving (p, k); axes [P, N]")
-    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1e-8 s); axes [P, N]")
+    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1e-3 s); axes [P, N]")
     arrival: list[list[float]] = Field(description="rescheduled arrivals (s); axes [P, N]")
     departure_iso: list[list[Iso]] = Field(description="departures as local ISO times with offset; axes [P, N]")
     arrival_iso: list[list[Iso]] = Field(description="arrivals as local ISO times with offset; axes [P, N]")
@@ -284,6 +285,14 @@ class NetworkOut(_Out):
     transfers: list[TransferOut]
 
 
+class ReloadOut(_Out):
+    result: Literal["ok", "failed"]
+    at: str = Field(description="when the reload finished (ISO 8601 with offset)")
+    version: str | None = Field(description="the version of the set that was loaded, when it loaded")
+    error: str | None
+    seconds: float = Field(description="load, verify and warm time (s)")
+
+
 class ModelsOut(_Out):
     api_version: str
     state: Literal["loading", "warming", "ready", "failed"]
@@ -292,7 +301,8 @@ class ModelsOut(_Out):
     size: int
     empty: bool
     reason: str | None
-    models_dir: str
+    models_dir: str = Field(description="the models directory's name (no absolute path)")
+    reload: ReloadOut | None = Field(None, description="the last hot reload (POST /models/reload or SIGHUP), if any")
     manifest: dict = Field(description="the ensemble's manifest.json ({} for the empty ensemble)")
 
 

@@ -7,11 +7,7 @@ import json
 import platform
 from pathlib import Path
 
-from service.evaluation.methods import BENCHMARKS, default_methods
-from service.evaluation.report import write_report
-from service.evaluation.run import collect, evaluate
-from service.evaluation.scaling import scaling
-from service.evaluation.scaling_report import write_scaling
+from service.evaluation.methods import BENCHMARKS  # plain data: no offline extra needed to register
 from service.learning.parallel import BACKENDS, make_executor
 from service.network.loader import load_case
 
@@ -49,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # The offline extra (matplotlib, tqdm) is imported here, not at registration, so `resched serve` runs without it.
+    from service.evaluation.methods import default_methods
+    from service.evaluation.report import write_report
+    from service.evaluation.run import collect, evaluate
+    from service.evaluation.scaling import scaling
+    from service.evaluation.scaling_report import write_scaling
+
     args.out.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.machine()}, {__import__('os').cpu_count()} cores"
     if args.scaling:

@@ -22,7 +22,7 @@ from service.mpc.results import ControlStatus, MpcResult
 from service.mpc.solve import LpSession, solve_milp
 from service.mpc.state import Decision, MpcState
 from service.network.case import Network
-from service.network.demand import Demand, expected_rates, poisson_scenario
+from service.network.demand import Demand, DemandScaling, expected_rates, poisson_scenario, scaled
 
 
 @dataclass(frozen=True)
@@ -150,13 +150,17 @@ def fallback(network: Network, state: MpcState) -> MpcResult:
     return LpSession(network, state).solve(keep_order(network, state.horizon))
 
 
-def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised") -> tuple[Demand, Demand]:
+def scenario(network: Network, spec: EpisodeSpec, forecast: str = "realised",
+             scaling: DemandScaling | None = None) -> tuple[Demand, Demand]:
     """The plant's demand and the forecast handed to the controller.
 
     ``forecast="realised"`` gives the controller the plant's own Poisson realisation (as in the paper);
-    ``"expected"`` gives it the expected rates while the plant samples.
+    ``"expected"`` gives it the expected rates while the plant samples. ``scaling`` (per-line demand
+    multipliers) scales the expected rates first, so it reaches both; None keeps the case's expected profile.
     """
     expected = expected_rates(network)
+    if scaling is not None:
+        expected = scaled(expected, network, scaling)
     realised = poisson_scenario(network, expected, spec.seed)
     if forecast == "realised":
         return realised, realised
@@ -172,10 +176,11 @@ def max_steps(network: Network, s0: int, horizon: int, steps: int) -> int:
 
 
 def episode(network: Network, controller: EpisodeController, spec: EpisodeSpec, steps: int = 30, horizon: int = 40,
-            forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None) -> Episode:
+            forecast: str = "realised", on_step: Callable[[StepRecord], None] | None = None,
+            scaling: DemandScaling | None = None) -> Episode:
     """Run a whole episode and keep the plant (for checks and diagrams); a step without a schedule ends it
     (``Episode.stopped``)."""
-    realised, predicted = scenario(network, spec, forecast)
+    realised, predicted = scenario(network, spec, forecast, scaling)
     plant = Plant(network, realised, spec.s0, spec.depot)
     ep = Episode(spec, plant)
     for step in range(max_steps(network, plant.s0, horizon, steps)):

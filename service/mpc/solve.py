@@ -14,26 +14,29 @@ from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem
 from service.mpc.results import MpcResult
 from service.mpc.state import Integers, MpcState
-from service.mpc.validation import check_state
+from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 
-def assemble(network: Network, state: MpcState) -> tuple[Problem, float]:
-    """The problem of a validated state and the seconds its assembly took."""
+def assemble(network: Network, state: MpcState, tolerances: Tolerances = Tolerances()) -> tuple[Problem, float]:
+    """The problem of a state validated with ``tolerances`` and the seconds its assembly took."""
     t0 = time.perf_counter()
-    problem = build_problem(network, state)
+    problem = build_problem(network, state, tolerances.operating_s)
     return problem, time.perf_counter() - t0
 
 
 def solve_milp(network: Network, state: MpcState, time_limit: float = 240.0, mip_rel_gap: float = 1e-3,
-               threads: int = 1, start: Integers | None = None) -> MpcResult:
+               threads: int = 1, start: Integers | None = None, mip_abs_gap: float = 0.0,
+               cpu_limit: float | None = None) -> MpcResult:
     """Solve the MILP of ``state``; an infeasible state is a result with status ``infeasible``.
 
-    ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start.
+    ``start`` (e.g. a network's prediction) is offered to HiGHS as a MIP start; ``mip_abs_gap`` (objective
+    units, 0 = off) stops the search beside ``mip_rel_gap``; ``cpu_limit`` (s of CPU) beside the wall-clock
+    ``time_limit`` (see :meth:`HighsModel.solve_milp`).
     """
     check_state(network, state)
     problem, build = assemble(network, state)
-    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start)
+    res = HighsModel(problem, threads).solve_milp(time_limit, mip_rel_gap, start, mip_abs_gap, cpu_limit)
     return replace(res, build_time=build)
 
 

@@ -11,14 +11,15 @@ import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
 from tests.integration.server_support import REPO, Server, check_schedule
-from service.api.codec import decision_from_body, state_to_body
+from service.api.codec import TIME_DECIMALS, decision_from_body, state_to_body
 from service.mpc.checker import check_plant
 from service.mpc.episode import EpisodeSpec, applied_cost, scenario
 from service.mpc.plant import Plant
 from service.network.loader import load_case
 
 HORIZON = 10
-KEY = "integration-key"
+APPLIED_TOL = 1e-5 + 10.0 ** -TIME_DECIMALS  # the checker's slack on a plant that applied the API's rounded times
+KEY = "integration-key-0123456789"
 GRACEFUL = (0, -15)  # uvicorn shuts down gracefully, then re-raises SIGTERM
 
 
@@ -66,7 +67,8 @@ def test_closed_loop_through_the_api(api):
         assert ans["status"] == "ok" and ans["s0"] == state.s0
         check_schedule(net, ans)
         applied = plant.apply(decision_from_body(net, ans))
-        assert check_plant(net, plant) == []  # the independent checker on every realised service
+        # the independent checker on every realised service, at the resolution the API answers in
+        assert check_plant(net, plant, tol=APPLIED_TOL) == []
         assert np.isfinite(applied_cost(net, plant, applied))
     after = metrics(api)
     ok = (("outcome", "ok"),)
@@ -78,8 +80,8 @@ def test_closed_loop_through_the_api(api):
     assert after[("resched_ready", ())] == 1
     assert after[("resched_model_loaded", (("version", "none"),))] == 1
     assert after[("resched_last_decision_timestamp_seconds", ())] > 0
-    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_count",
-                 "resched_shadow_gap_last"):
+    for name in ("resched_ensemble_attempts_count", "resched_lp_iterations_count", "resched_shadow_gap_ratio_count",
+                 "resched_shadow_gap_last_ratio", "resched_in_flight", "resched_queue_depth"):
         assert (name, ()) in after
 
 
@@ -169,7 +171,7 @@ def test_beijing_two_steps(tmp_path):
                 assert r.status_code == 200 and r.json()["status"] == "ok", r.text[:500]
                 check_schedule(net, r.json())
                 plant.apply(decision_from_body(net, r.json()))
-                assert check_plant(net, plant) == []
+                assert check_plant(net, plant, tol=APPLIED_TOL) == []
     finally:
         s.stop()
 

@@ -1,0 +1,60 @@
+"""The labeller's MIP start: the previous incumbent shifted by one service."""
+
+import numpy as np
+import pytest
+
+from service.learning.labeller import CertifiedLabeller, LabelSettings, shift
+from service.learning.labels import check, encode
+from tests.conftest import plant_for
+
+
+def test_shift_moves_every_free_service_one_ahead(tiny):
+    plant = plant_for(tiny, 2)
+    state = plant.state(10)
+    lab = CertifiedLabeller(tiny, LabelSettings(start="previous"))
+    out = lab(state)
+    assert out.source == "milp" and lab.start_source == "none"  # no previous step yet
+    c = encode(tiny, out.result.integers)
+    nxt = shift(tiny, out.result.integers)
+    assert check(tiny, nxt) == []
+    assert np.array_equal(encode(tiny, nxt)[:, :-2], c[:, 1:-1])
+    plant.apply(out.decision)
+    lab(plant.state(10))
+    assert lab.start_source.startswith("previous")
+
+
+def test_unknown_start_is_refused():
+    with pytest.raises(ValueError, match="start: bad value"):
+        LabelSettings(start="guess")
+
+
+def test_the_relaxation_certificate_is_a_proven_one(tiny):
+    from service.learning.certificate import certify, verify
+    from service.mpc.solve import solve_milp
+
+    state = plant_for(tiny, 4).state(10)
+    exact = solve_milp(tiny, state, 60.0, 1e-9)
+    lab = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=1.0))  # accept whatever the relaxation proves
+    res, bound = lab.by_relaxation(state, exact.integers)
+    cert = certify(res)
+    assert res is not None and verify(tiny, state, res.integers, cert) == []
+    assert cert.bound <= exact.objective + 1e-6 and cert.objective >= exact.objective - 1e-6
+    strict = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=0.0, mip_abs_gap=0.0))
+    gap = cert.objective - cert.bound
+    assert (strict.by_relaxation(state, exact.integers)[0] is None) == (gap > 0)
+    assert bound == cert.bound or bound == cert.objective  # the relaxation bound (or the incumbent where it passes)
+
+
+def test_a_cpu_limit_stops_the_milp(beijing_state, beijing):
+    from service.mpc.results import SolveStatus
+    from service.mpc.solve import solve_milp
+
+    res = solve_milp(beijing, beijing_state, 600.0, 1e-9, cpu_limit=0.05)  # far less than the root LP needs
+    assert res.status in (SolveStatus.TIME_LIMIT, SolveStatus.TIME_LIMIT_NO_SOLUTION)
+
+
+def test_the_absolute_gap_never_loosens_a_label_past_the_label_gap(tiny):
+    lab = CertifiedLabeller(tiny, LabelSettings(mip_abs_gap=200.0, max_gap=5e-3))
+    assert lab.abs_gap(float("-inf")) == 0.0
+    assert lab.abs_gap(1e6) == 200.0  # large objectives: the setting itself
+    assert lab.abs_gap(257.0) <= 5e-3 * 257.0  # tiny's objective: capped under the label gap
