@@ -1,5 +1,9 @@
 """The (VI) episode 500002 (docs/mpc.md): NLP-timed decisions accepted at Ipopt's 1e-6 led the plant into a
-state that no schedule satisfies; with the projection the same step leaves a feasible state.
+state that no schedule satisfied; with the projection the same step is within 1e-7 and leaves a feasible state.
+
+Since main's commit e10479e ("known arrivals projected within the validator's slack") the model itself absorbs
+the 1.1e-6 the old rule left in that state's history, so the old trajectory's last state is no longer
+infeasible and the test no longer shows the failure itself; it shows the projected step, which needs no slack.
 
 The episode is replayed from ``data/vi_500002.json`` (regenerate with ``python -m tests.mpc.data.make_vi_500002``):
 the plant of seed 500002 with the decisions the old rule applied, so the test needs neither the ensemble nor a
@@ -15,7 +19,7 @@ import pytest
 from service.mpc.checker import check_plant, check_window
 from service.mpc.episode import EpisodeSpec
 from service.mpc.heuristics import keep_order
-from service.mpc.solve import solve_lp, solve_milp
+from service.mpc.solve import solve_lp
 from service.mpc.state import Decision, Integers
 from tests.conftest import plant_for
 
@@ -43,14 +47,12 @@ def _replay(network, steps):
 
 
 @pytest.mark.slow
-def test_the_old_rule_reaches_an_infeasible_state_and_the_projection_does_not(beijing):
+def test_the_projected_last_step_meets_highs_tolerance_and_leaves_a_feasible_state(beijing):
     H = DATA["horizon"]
     steps = DATA["steps"]
     last = steps[-1]
-    # the old rule's decisions, all of them: the state after the last one has no schedule at all
-    old = _replay(beijing, steps)
-    after = old.state(H)
-    assert solve_milp(beijing, after, 120.0, mip_rel_gap=1.0).status == "infeasible"
+    # the old rule's decisions, all of them, replay into the same plant (the episode the fixture recorded)
+    after = _replay(beijing, steps).state(H)
     # the same episode up to the last step, which is re-timed with the same integers and the projection
     plant = _replay(beijing, steps[:-1])
     state = plant.state(H)
