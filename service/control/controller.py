@@ -6,6 +6,11 @@ threads (each its own ``Highs``) and the cheapest feasible of the batch wins. Wh
 ladder is (a) the shifted previous plan, (b) minimum composition in the planned order, (c) a short MILP.
 The whole call keeps to a wall-time budget: every solve gets the time that is left.
 
+An LP-checked answer is then certified and polished (:mod:`service.control.polish`): the LP relaxation of the
+MILP gives a lower bound, and with ``polish_s > 0`` the MILP, started from the answer, runs in the time left
+(at most ``polish_s``) and replaces it when it finds a cheaper schedule. Every answer carries a :class:`Quality`.
+Warm starts (the basis and the previous plan) are kept per dispatch stream (:mod:`service.control.streams`).
+
 Stages timed here: ``reduce`` (validation and problem assembly of the state), ``infer`` (the ensemble) and
 ``solve`` (every LP/MILP attempt). The outcome is data (:class:`ControlResult`); only misuse raises.
 """
@@ -21,6 +26,8 @@ from typing import Callable
 
 from service.control.ensemble import Predictor
 from service.control.fallback import initial_plan, shifted_plan
+from service.control.polish import MIN_POLISH_S, BoundSource, Polish, PolishOutcome, Quality, polish, relaxation_bound
+from service.control.streams import DEFAULT_STREAM, StreamCache
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.results import MpcResult, Status
@@ -29,6 +36,9 @@ from service.mpc.state import Decision, Integers, MpcState
 from service.network.case import Network
 
 SHIFT, MIN_UNITS, MILP = "fallback:shift", "fallback:min_units", "fallback:milp"
+POLISH, RELAXATION = "polish", "bound:lp_relaxation"  # attempt sources of the certificate and the polish
+NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION})  # attempts that are not a fixed-integer LP solve
+RESERVE_S = 0.05  # s kept back from the polish for reading its schedule, so the answer stays inside the budget
 
 
 class Outcome(StrEnum):
@@ -57,6 +67,11 @@ class ControlConfig:
     top_k: int = 1
     highs_threads: int = 1
     warm_across_requests: bool = True
+    certify: bool = False  # bound every LP-checked answer by the LP relaxation (the service sets it)
+    polish_s: float = 0.0  # cap of the MILP polish after an LP-checked answer (0 = off)
+    polish_mip_gap: float = 1e-3  # the polish stops once it proves this relative gap
+    polish_guard_s: float = 0.25  # a polish still running this long past its time limit is cancelled
+    streams: int = 64  # dispatch streams whose warm starts are kept (LRU)
 
 
 @dataclass(frozen=True)
@@ -69,10 +84,15 @@ class ControlResult:
     model_version: str
     timings: dict[str, float] = field(default_factory=dict)  # s per stage: reduce, infer, solve
     reason: str | None = None
+    quality: Quality | None = None  # None without a schedule
+    polish: Polish | None = None
+    stream: str = DEFAULT_STREAM
 
     @property
     def rank(self) -> int | None:
-        return int(self.source.split(":")[1]) if self.source and self.source.startswith("network:") else None
+        if not self.source or not self.source.startswith("network:"):
+            return None
+        return int(self.source.split(":")[1].split("+")[0])
 
     @property
     def objective(self) -> float | None:
@@ -85,7 +105,7 @@ class ControlResult:
 
 
 class Controller:
-    """Thread-safe: each call has its own ``LpSession``; the previous plan and basis are shared under a lock."""
+    """Thread-safe: each call has its own ``LpSession``; the warm starts per stream are shared under a lock."""
 
     def __init__(self, network: Network, ensemble: Predictor, config: ControlConfig = ControlConfig(),
                  clock: Callable[[], float] = time.perf_counter):
@@ -95,25 +115,33 @@ class Controller:
         self.clock = clock
         self._lock = threading.Lock()
         self._infer_lock = threading.Lock()  # one inference at a time: torch models need not be re-entrant
-        self._previous: dict[int, tuple[int, Integers]] = {}  # horizon -> (s0, integers answered)
-        self._basis: dict[int, object] = {}  # horizon -> HiGHS basis of the last feasible LP
+        self.streams = StreamCache(config.streams)
+        self._polishing: set = set()  # HighsModels of polishes in flight (cancel() stops them)
         self._pool = ThreadPoolExecutor(config.top_k, thread_name_prefix="topk") if config.top_k > 1 else None
 
+    def cancel(self) -> None:
+        """Stop every polish in flight: each answers with its learned plan (or the better incumbent it already has)."""
+        with self._lock:
+            running = list(self._polishing)
+        for model in running:
+            model.cancel()
+
     def close(self) -> None:
+        self.cancel()
         if self._pool is not None:
             self._pool.shutdown(wait=True)
 
-    def restore(self, s0: int, integers: Integers, horizon: int) -> None:
-        """Take ``integers`` answered for ``s0`` as the previous plan (fallback (a)), e.g. the last stored decision
-        after a restart; a plan already remembered by this process wins."""
-        with self._lock:
-            self._previous.setdefault(horizon, (s0, integers))
+    def restore(self, s0: int, integers: Integers, horizon: int, stream: str = DEFAULT_STREAM) -> None:
+        """Take ``integers`` answered for ``s0`` as the stream's previous plan (fallback (a)), e.g. its last stored
+        decision after a restart; a plan already remembered by this process wins."""
+        self.streams.restore(stream, horizon, (s0, integers))
 
     # ------------------------------------------------------------------------------------------ the call
 
-    def decide(self, state: MpcState, record: bool = True, budget_s: float | None = None) -> ControlResult:
-        """Answer one state. ``record=False`` (warm-up) leaves the previous plan untouched; its basis is kept
-        only while there is none, so the first real request starts warm too.
+    def decide(self, state: MpcState, record: bool = True, budget_s: float | None = None,
+               stream: str = DEFAULT_STREAM) -> ControlResult:
+        """Answer one state of dispatch ``stream``. ``record=False`` (warm-up) leaves the previous plan untouched;
+        its basis is kept only while the stream has none, so the first real request starts warm too.
 
         Raises :class:`StateError` for a state that does not fit the network (nothing else on purpose).
         """
@@ -121,9 +149,10 @@ class Controller:
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
         session = LpSession(self.network, state, cfg.highs_threads)  # validates: StateError on misuse
+        warm = self.streams.get(stream, state.horizon)
         if cfg.warm_across_requests:
-            with self._lock:
-                basis = self._basis.get(state.horizon)
+            # A stream's own basis; a new stream borrows the latest one of the same layout (better than cold).
+            basis = warm.basis if warm.basis is not None else self.streams.latest_basis(state.horizon)
             if basis is not None:
                 try:
                     session.model.set_basis(basis)
@@ -140,12 +169,27 @@ class Controller:
         t2 = clock()
         timings = {"reduce": t1 - t0, "infer": t2 - t1}
 
-        def finish(outcome, source, res, tried, reason=None, model=None):
+        def finish(outcome, source, res, tried, reason=None, basis=None, quality=None, polished=None):
             timings["solve"] = clock() - t2
-            out = ControlResult(outcome, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason)
-            if outcome == Outcome.OK and (record or state.horizon not in self._basis):
-                self._remember(state, res, model, plan=record)
+            out = ControlResult(outcome, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason,
+                                quality, polished, stream)
+            if outcome == Outcome.OK and (record or warm.basis is None):
+                self.streams.update(stream, state.horizon, basis if cfg.warm_across_requests else None,
+                                    (state.s0, res.integers) if record else None)
             return out
+
+        def conclude(source, res, model, tried):
+            """An LP-checked answer: keep its basis, bound it, polish it."""
+            basis = _basis_of(model) if cfg.warm_across_requests else None  # before the relaxation moves it
+            quality, polished = Quality(res.objective, None, None), Polish(PolishOutcome.SKIPPED, reason="off")
+            if cfg.certify or cfg.polish_s > 0:
+                t = clock()
+                bound = relaxation_bound(model, deadline - clock())
+                attempts.append(Attempt(RELAXATION, "optimal" if bound is not None else "none", clock() - t, 0, bound))
+                quality = quality.tightened(bound, BoundSource.LP_RELAXATION)
+            if cfg.polish_s > 0:
+                res, source, quality, polished = self._polish(session, res, source, quality, deadline, attempts)
+            return finish(Outcome.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
 
         # --- the ensemble
         tried = 0
@@ -159,11 +203,10 @@ class Controller:
             wins = self._solve_batch(session, batch, deadline, attempts)
             if wins:
                 rank, res, model = min(wins, key=lambda w: (w[1].objective, w[0]))
-                return finish(Outcome.OK, f"network:{rank}", res, tried, model=model)
+                return conclude(f"network:{rank}", res, model, tried)
 
         # --- the fallback ladder
-        with self._lock:
-            prev = self._previous.get(state.horizon)
+        prev = warm.previous
         if prev is not None and prev[0] == state.s0 - 1:
             shift = shifted_plan(self.network, prev[1], state.horizon)
         elif prev is not None and prev[0] == state.s0:
@@ -177,7 +220,7 @@ class Controller:
                               f"the {cfg.budget_s} s budget ran out before {source}")
             res = self._attempt(session.model, source, ints, left, attempts)
             if res.status.feasible:
-                return finish(Outcome.OK, source, res, tried, model=session.model)
+                return conclude(source, res, session.model, tried)
         left = min(cfg.milp_s, deadline - clock())
         if left <= 0:
             return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
@@ -190,7 +233,8 @@ class Controller:
             res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
         if res.status.feasible:
-            return finish(Outcome.OK, MILP, res, tried)
+            return finish(Outcome.OK, MILP, res, tried, quality=Quality(res.objective, None, None).tightened(
+                res.bound, BoundSource.MILP), polished=Polish(PolishOutcome.SKIPPED, reason="the answer is the MILP's"))
         if res.status == Status.INFEASIBLE:
             return finish(Outcome.INFEASIBLE, None, None, tried,
                           "no schedule satisfies the constraints: every ensemble member and fallback plan is infeasible "
@@ -235,15 +279,32 @@ class Controller:
                 out.append((rank, res, model))
         return out
 
-    def _remember(self, state: MpcState, res: MpcResult, model: HighsModel | None, plan: bool = True) -> None:
-        basis = None
-        if model is not None and model.mode == "lp" and self.config.warm_across_requests:
-            try:
-                basis = model.basis()
-            except Exception:  # noqa: BLE001
-                basis = None
-        with self._lock:
-            if plan:
-                self._previous[state.horizon] = (state.s0, res.integers)
-            if basis is not None:
-                self._basis[state.horizon] = basis
+    def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, deadline: float,
+                attempts: list[Attempt]) -> tuple[MpcResult, str, Quality, Polish]:
+        """The MILP from ``res`` in the time left (at most ``polish_s``): the better answer and its quality."""
+        cfg, clock = self.config, self.clock
+        gap = quality.certified_gap_pct
+        if gap is not None and gap <= cfg.polish_mip_gap * 100:
+            return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=(
+                f"the LP relaxation already certifies {gap:.3g} % <= the polish gap {cfg.polish_mip_gap * 100:.3g} %"))
+        left = min(cfg.polish_s, deadline - clock() - RESERVE_S)
+        if left < MIN_POLISH_S:
+            return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=f"{max(left, 0.0):.3g} s left in the budget")
+        found, done = polish(session.problem, res, left, cfg.polish_mip_gap, cfg.highs_threads, cfg.polish_guard_s,
+                             self._polishing, self._lock, clock)
+        attempts.append(Attempt(POLISH, done.status or done.outcome.value, done.time_s,
+                                0 if found is None else found.iterations, None if found is None else found.objective))
+        if found is not None:
+            quality = quality.tightened(found.bound, BoundSource.MILP)
+        if done.outcome != PolishOutcome.IMPROVED:
+            return res, source, quality, done
+        # The bound is the state's, not the plan's: it carries over to the cheaper schedule (capped at its objective).
+        bound = None if quality.bound is None else min(quality.bound, found.objective)
+        return found, f"{source}+polish", Quality(found.objective, bound, quality.bound_source), done
+
+
+def _basis_of(model: HighsModel):
+    try:
+        return model.basis() if model.mode == "lp" else None
+    except Exception:  # noqa: BLE001 - no basis only costs the next request speed
+        return None

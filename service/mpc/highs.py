@@ -71,12 +71,21 @@ class HighsModel:
 
     # ------------------------------------------------------------------------------------------ solves
 
-    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None) -> MpcResult:
-        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start)."""
+    def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
+                   start_point: np.ndarray | None = None) -> MpcResult:
+        """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
+
+        ``start_point`` offers a whole column vector instead (e.g. the ``primal`` of a fixed-integer LP): HiGHS takes
+        a feasible one as its incumbent at once, with no completion solve.
+        """
         if self.mode != "milp":
             raise RuntimeError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
-        if start is not None:
+        if start_point is not None:
+            if len(start_point) != len(self.problem.cost):
+                raise ValueError(f"start_point has {len(start_point)} columns; the problem has {len(self.problem.cost)}")
+            h.setSolution(len(start_point), np.arange(len(start_point), dtype=np.int32), np.asarray(start_point, float))
+        elif start is not None:
             idx, val = integer_values(self.problem, start)
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
@@ -93,6 +102,35 @@ class HighsModel:
         h.changeColsBounds(len(idx), idx, val, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         return self._run(milp=False, integers=integers)
+
+    def solve_relaxation(self, time_limit: float = 240.0) -> float | None:
+        """The optimum of the MILP's LP relaxation, a proven lower bound on every schedule of this state.
+
+        Called after :meth:`solve_fixed`: the integer columns (already continuous) get their MILP bounds back and
+        the LP re-solves warm from the fixed LP's basis (a few hundred iterations on Beijing, about as cheap as one
+        warm fixed LP). None unless solved to optimality (only an optimal LP's value is a bound). The next
+        :meth:`solve_fixed` fixes the integers again, so the model stays usable; take :meth:`basis` first if
+        the fixed LP's basis is wanted.
+        """
+        if self.mode != "lp":
+            raise RuntimeError("solve_relaxation follows solve_fixed (LP mode)")
+        p, h = self.problem, self.highs
+        idx = np.asarray(p.integer, dtype=np.int32)
+        h.changeColsBounds(len(idx), idx, p.col_lower[idx], p.col_upper[idx])
+        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        h.run()
+        if h.getModelStatus() != _HS.kOptimal:
+            return None
+        return float(h.getInfo().objective_function_value)
+
+    def interruptible(self) -> None:
+        """Let :meth:`cancel` stop the next solve (through HiGHS' user-interrupt callback; costs a little speed)."""
+        self.highs.HandleUserInterrupt = True
+
+    def cancel(self) -> None:
+        """Ask a running solve of an :meth:`interruptible` model to stop; it returns its incumbent (status
+        ``time_limit``). Safe from another thread."""
+        self.highs.cancelSolve()
 
     def set_basis(self, basis) -> None:
         """Start the next LP solve from a basis of an earlier model with the same layout.
@@ -125,10 +163,17 @@ class HighsModel:
         iterations = int(info.simplex_iteration_count)
         gap = float(info.mip_gap) if milp else None
         nodes = int(info.mip_node_count) if milp else None
+        bound = _dual_bound(info) if milp else None
         if not status.feasible:
-            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes)
+            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes, bound=bound)
         x = np.asarray(h.getSolution().col_value)
         lines, found = schedule(self.problem, x)
         ints = integers if integers is not None else found
         return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
-                         primal=x)
+                         primal=x, bound=bound)
+
+
+def _dual_bound(info) -> float | None:
+    """HiGHS' proven lower bound of a MILP solve; None when the search proved nothing (it reports +-inf then)."""
+    b = float(info.mip_dual_bound)
+    return b if np.isfinite(b) else None

@@ -63,6 +63,7 @@ class MpcResult:
     nodes: int | None = None
     build_time: float = 0.0  # s, problem assembly in numpy
     primal: np.ndarray | None = None  # column values in the Problem's layout: a start point for the NLP
+    bound: float | None = None  # best proven lower bound on the objective (MILP only: HiGHS' dual bound)
 
     def decision(self) -> Decision:
         """The first free service (local k = 2) on every platform: what the plant applies now."""

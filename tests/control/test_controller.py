@@ -6,6 +6,7 @@ import pytest
 from tests.control.control_support import HORIZON, FixedPredictor
 from service.control.controller import MILP, MIN_UNITS, SHIFT, ControlConfig, Controller, Outcome
 from service.control.ensemble import EmptyEnsemble
+from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import solve_lp
@@ -133,9 +134,10 @@ def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
     """The first real request starts warm from the warm-up's LP, but the warm-up is not a previous answer."""
     ctl = Controller(tiny, FixedPredictor(tiny, [2]))
     assert ctl.decide(plant_state, record=False).outcome == Outcome.OK
-    assert HORIZON in ctl._basis and ctl._previous == {}
-    kept = ctl._basis[HORIZON]
+    warm = ctl.streams.get(DEFAULT_STREAM, HORIZON)
+    assert warm.basis is not None and warm.previous is None
     ctl.decide(plant_state, record=False)
-    assert ctl._basis[HORIZON] is kept  # only while there is none
+    assert ctl.streams.get(DEFAULT_STREAM, HORIZON).basis is warm.basis  # only while there is none
     ctl.decide(plant_state)
-    assert ctl._previous[HORIZON][0] == plant_state.s0 and ctl._basis[HORIZON] is not kept
+    now = ctl.streams.get(DEFAULT_STREAM, HORIZON)
+    assert now.previous[0] == plant_state.s0 and now.basis is not warm.basis

@@ -1,0 +1,129 @@
+"""Anytime answers: a proven lower bound for an LP-checked plan, and a MILP polish warm-started from it.
+
+A learned plan is feasible but not proven good. Two solves on the same state's arrays (the ``Problem`` the
+fixed-integer LP was loaded from: no second assembly) turn it into an answer with a certified quality:
+
+- the LP relaxation of the MILP, warm from the fixed LP's basis on the same ``Highs`` object (tens of ms on
+  Beijing): a lower bound for every schedule of the state;
+- the polish: the MILP on a fresh ``Highs`` object, started from the plan's whole column vector (HiGHS takes it
+  as the incumbent at once), within the time left in the budget. It can only keep or improve the plan, and its
+  dual bound tightens the lower bound.
+
+The certified gap is ``(objective - bound) / objective``: the answer is proven no further than that from the
+optimum (up to the solvers' feasibility tolerances, 1e-7).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+
+from service.mpc.highs import HighsModel
+from service.mpc.problem import Problem
+from service.mpc.results import MpcResult
+
+MIN_POLISH_S = 0.05  # below this a MILP cannot even load and presolve: the polish is skipped
+
+
+class PolishOutcome(StrEnum):
+    IMPROVED = "improved"  # the MILP found a cheaper schedule: it is the answer
+    UNCHANGED = "unchanged"  # the MILP ran and found nothing cheaper (or proved the plan within its gap)
+    FAILED = "failed"  # the MILP raised, or returned no schedule: the plan stands
+    SKIPPED = "skipped"  # off, no time left, or the plan already certified within the polish gap
+
+
+class BoundSource(StrEnum):
+    MILP = "milp"  # HiGHS' dual bound of the polish (or of the MILP fallback)
+    LP_RELAXATION = "lp_relaxation"  # the optimum of the MILP's LP relaxation
+
+
+@dataclass(frozen=True)
+class Quality:
+    """How good an answer is proven to be: its objective and the best lower bound found within the budget."""
+
+    objective: float
+    bound: float | None
+    bound_source: BoundSource | None
+
+    @property
+    def certified_gap_pct(self) -> float | None:
+        """``(objective - bound) / |objective| * 100``, clipped at 0 (a bound a tolerance above the objective)."""
+        if self.bound is None:
+            return None
+        return max(0.0, (self.objective - self.bound) / max(abs(self.objective), 1e-9) * 100.0)
+
+    def tightened(self, bound: float | None, source: BoundSource) -> Quality:
+        """This quality with ``bound`` if it is a better (higher) one."""
+        if bound is None or (self.bound is not None and bound <= self.bound):
+            return self
+        return Quality(self.objective, min(bound, self.objective), source)
+
+
+@dataclass(frozen=True)
+class Polish:
+    """What the polish did: outcome, wall time (s), objective decrease (absolute and %), and why."""
+
+    outcome: PolishOutcome
+    time_s: float = 0.0
+    improvement: float = 0.0
+    improvement_pct: float = 0.0
+    status: str | None = None  # the MILP's status
+    reason: str | None = None
+
+
+def relaxation_bound(model: HighsModel, time_limit: float) -> float | None:
+    """The LP-relaxation bound on ``model`` (in LP mode after its fixed solve); None when it fails or has no time."""
+    if time_limit < MIN_POLISH_S / 5:
+        return None
+    try:
+        return model.solve_relaxation(time_limit)
+    except Exception:  # noqa: BLE001 - a missing bound is an answer without a certificate, not an error
+        return None
+
+
+def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: float, threads: int = 1,
+           guard_s: float = 0.5, running: set | None = None, lock: threading.Lock | None = None,
+           clock: Callable[[], float] = time.perf_counter) -> tuple[MpcResult | None, Polish]:
+    """Run the MILP of ``problem`` from ``plan`` for at most ``time_limit`` s: ``(the MILP's result or None, Polish)``.
+
+    The result is the answer only when the outcome is ``improved``; otherwise it is returned for its bound.
+
+    HiGHS keeps to ``time_limit`` at its own checkpoints; a guard timer cancels the solve ``guard_s`` later in
+    case a checkpoint is far apart (e.g. a long presolve), and a cancelled solve keeps ``plan``. ``running`` (a set
+    under ``lock``) holds the model while it solves so that the owner can cancel it, e.g. at shutdown.
+    Never raises: a failure is an outcome.
+    """
+    t0 = clock()
+    model = None
+    timer = None
+    try:
+        model = HighsModel(problem, threads)
+        model.interruptible()
+        if running is not None and lock is not None:
+            with lock:
+                running.add(model)
+        timer = threading.Timer(time_limit + guard_s, model.cancel)
+        timer.daemon = True
+        timer.start()
+        res = model.solve_milp(time_limit, mip_rel_gap, start_point=plan.primal)
+    except Exception as exc:  # noqa: BLE001 - the learned plan stands whatever the polish does
+        return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(exc).__name__}: {exc}"[:200])
+    finally:
+        if timer is not None:
+            timer.cancel()
+        if model is not None and running is not None and lock is not None:
+            with lock:
+                running.discard(model)
+    spent = clock() - t0
+    if not res.status.feasible or res.objective is None:  # its bound (if any) still counts
+        return res, Polish(PolishOutcome.FAILED, spent, status=res.status.value,
+                            reason=f"the MILP ended {res.status.value} without a schedule")
+    gain = plan.objective - res.objective
+    # HiGHS may return the start itself (same objective up to round-off): only a real decrease replaces the plan.
+    if gain > 1e-9 * max(abs(plan.objective), 1.0):
+        return res, Polish(PolishOutcome.IMPROVED, spent, gain, gain / max(abs(plan.objective), 1e-9) * 100,
+                           res.status.value)
+    return res, Polish(PolishOutcome.UNCHANGED, spent, 0.0, 0.0, res.status.value)

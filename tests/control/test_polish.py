@@ -1,0 +1,138 @@
+"""The anytime answer: the polish never makes an answer worse or late, and the bound is proven."""
+
+import itertools
+import threading
+
+import numpy as np
+import pytest
+
+from service.control.controller import POLISH, RESERVE_S, ControlConfig, Controller, Outcome
+from service.control.polish import BoundSource, PolishOutcome, Quality
+from service.mpc.heuristics import keep_order
+from service.mpc.highs import HighsModel
+from service.mpc.results import MpcResult, Status
+from service.mpc.solve import LpSession, solve_lp
+from service.mpc.state import Integers
+from tests.conftest import plant_for
+from tests.control.control_support import FixedPredictor
+
+PATTERNS = [(0, 0), (1, 0), (1, 1)]
+SHORT = 5  # three free services on the tiny case: 12^3 integer assignments to enumerate
+
+
+def brute_force_optimum(network, state) -> float:
+    session = LpSession(network, state)
+    best = np.inf
+    for combo in itertools.product(range(12), repeat=3):
+        units = np.array([1 + c % 4 for c in combo])
+        order = np.array([PATTERNS[c // 4] for c in combo])
+        res = session.solve(Integers((units,), (order,)))
+        if res.status.feasible:
+            best = min(best, res.objective)
+    return best
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_polished_objective_and_bound_bracket_the_brute_force_optimum(tiny, seed):
+    state = plant_for(tiny, seed).state(SHORT)
+    optimum = brute_force_optimum(tiny, state)
+    ens = FixedPredictor(tiny, [3], SHORT)  # dear on purpose: three units on every service
+    learned = solve_lp(tiny, state, ens.candidates[0])
+    assert learned.status.feasible and learned.objective > optimum * (1 + 1e-6)
+    tol = 1e-6 * abs(optimum)
+    # polish with a gap small enough that the relaxation cannot certify the plan away
+    res = Controller(tiny, ens, ControlConfig(polish_s=5.0, polish_mip_gap=1e-9)).decide(state)
+    assert res.outcome == Outcome.OK and res.polish.outcome == PolishOutcome.IMPROVED
+    assert res.source == "network:0+polish" and res.rank == 0
+    assert res.objective <= learned.objective and res.polish.improvement > 0
+    assert res.polish.improvement == pytest.approx(learned.objective - res.objective, rel=1e-9)
+    q = res.quality
+    assert q.objective == res.objective and q.bound <= optimum + tol and optimum <= q.objective + tol
+    assert 0.0 <= q.certified_gap_pct < 1e-3
+    # polish off, certify on: the learned plan, bounded by the LP relaxation
+    off = Controller(tiny, ens, ControlConfig(certify=True)).decide(state)
+    assert off.source == "network:0" and off.objective == pytest.approx(learned.objective, rel=1e-9)
+    assert off.quality.bound_source == BoundSource.LP_RELAXATION and off.polish.outcome == PolishOutcome.SKIPPED
+    assert off.quality.bound <= optimum + tol
+    assert off.quality.certified_gap_pct == pytest.approx(
+        (learned.objective - off.quality.bound) / learned.objective * 100, rel=1e-9)
+
+
+def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny, plant_state, monkeypatch):
+    """The clock stands still, so the time left is exactly the budget: the MILP must be given less than it."""
+    seen = []
+    original = HighsModel.solve_milp
+
+    def spy(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
+        seen.append(time_limit)
+        return original(self, time_limit, mip_rel_gap, start, start_point)
+
+    monkeypatch.setattr(HighsModel, "solve_milp", spy)
+    ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=0.5, polish_s=5.0, polish_mip_gap=1e-9),
+                     clock=lambda: 100.0)
+    res = ctl.decide(plant_state)
+    assert res.outcome == Outcome.OK and seen == [pytest.approx(0.5 - RESERVE_S)]
+    assert ctl.decide(plant_state, budget_s=0.2) and seen[-1] == pytest.approx(0.2 - RESERVE_S)
+    # a cap below the budget is the limit
+    ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=10.0, polish_s=1.5, polish_mip_gap=1e-9),
+                     clock=lambda: 100.0)
+    ctl.decide(plant_state)
+    assert seen[-1] == pytest.approx(1.5)
+    # nothing left: no MILP at all, the learned plan is answered
+    n = len(seen)
+    res = ctl.decide(plant_state, budget_s=RESERVE_S)
+    assert len(seen) == n and res.source == "network:0" and res.polish.outcome == PolishOutcome.SKIPPED
+
+
+def test_a_polish_that_raises_keeps_the_learned_answer(tiny, plant_state, monkeypatch):
+    def boom(self, *args, **kwargs):
+        raise RuntimeError("HiGHS exploded")
+
+    monkeypatch.setattr(HighsModel, "solve_milp", boom)
+    ens = FixedPredictor(tiny, [3])
+    res = Controller(tiny, ens, ControlConfig(polish_s=5.0, polish_mip_gap=1e-9)).decide(plant_state)
+    learned = solve_lp(tiny, plant_state, ens.candidates[0])
+    assert res.outcome == Outcome.OK and res.source == "network:0"
+    assert res.objective == pytest.approx(learned.objective, rel=1e-9)
+    assert res.polish.outcome == PolishOutcome.FAILED and "exploded" in res.polish.reason
+    assert res.quality.bound_source == BoundSource.LP_RELAXATION  # the certificate does not need the polish
+    assert [a.source for a in res.attempts][-1] == POLISH
+
+
+def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, monkeypatch):
+    """A solve that ignores its time limit is stopped by the guard, and the learned plan is answered."""
+    cancelled = threading.Event()
+
+    def stuck(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
+        assert cancelled.wait(30), "the guard never cancelled the polish"
+        return MpcResult(Status.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
+
+    monkeypatch.setattr(HighsModel, "solve_milp", stuck)
+    monkeypatch.setattr(HighsModel, "cancel", lambda self: cancelled.set())
+    ens = FixedPredictor(tiny, [3])
+    ctl = Controller(tiny, ens, ControlConfig(budget_s=0.3, polish_s=5.0, polish_mip_gap=1e-9, polish_guard_s=0.05))
+    res = ctl.decide(plant_state)
+    assert cancelled.is_set() and res.source == "network:0" and res.polish.outcome == PolishOutcome.FAILED
+    assert ctl._polishing == set()
+
+
+def test_the_milp_fallback_is_bounded_by_its_own_dual_bound(tiny, plant_state, monkeypatch):
+    import service.control.controller as c
+    from service.control.ensemble import EmptyEnsemble
+
+    bad = keep_order(tiny, 10, 4)
+    monkeypatch.setattr(c, "initial_plan", lambda net, h: bad)
+    monkeypatch.setattr(c, "keep_order", lambda net, h: bad)
+    res = Controller(tiny, EmptyEnsemble(), ControlConfig(certify=True, polish_s=5.0)).decide(plant_state)
+    assert res.source == c.MILP and res.quality.bound_source == BoundSource.MILP
+    assert res.quality.bound <= res.objective and res.polish.outcome == PolishOutcome.SKIPPED
+
+
+def test_quality_gap_and_tightening():
+    q = Quality(200.0, None, None)
+    assert q.certified_gap_pct is None
+    q = q.tightened(190.0, BoundSource.LP_RELAXATION)
+    assert q.certified_gap_pct == pytest.approx(5.0)
+    assert q.tightened(180.0, BoundSource.MILP) is q  # a weaker bound changes nothing
+    assert q.tightened(199.0, BoundSource.MILP).bound_source == BoundSource.MILP
+    assert q.tightened(200.0 + 1e-9, BoundSource.MILP).certified_gap_pct == 0.0  # a bound a tolerance above
