@@ -44,6 +44,11 @@ class Settings(BaseSettings):
     highs_threads: int = Field(1, ge=1, le=64, description="HiGHS threads per solve")
     torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads, set once per process")
     warm_across_requests: bool = Field(True, description="start each request's first LP from the previous request's basis")
+    polish_s: float = Field(5.0, ge=0, le=600, description="cap of the MILP polish after a learned plan (s; 0 = off); "
+                                                         "the polish also stays within what is left of the budget")
+    polish_mip_gap: float = Field(1e-3, gt=0, lt=1, description="the polish stops once it proves this relative gap")
+    streams: int = Field(64, ge=1, le=100_000, description="dispatch streams whose warm starts (basis, previous plan) "
+                                                           "are kept in memory, least recently used dropped first")
 
     # --- the API
     api_key: SecretStr | None = Field(None, description="when set, POST requires it in X-API-Key or Authorization: Bearer")

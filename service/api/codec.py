@@ -172,6 +172,22 @@ def _r(a: np.ndarray) -> list:
     return np.asarray(a, float).tolist()
 
 
+def quality_body(cr: ControlResult) -> dict | None:
+    q = cr.quality
+    if q is None:
+        return None
+    return {"objective": q.objective, "bound": q.bound, "certified_gap_pct": q.certified_gap_pct,
+            "bound_source": None if q.bound_source is None else q.bound_source.value}
+
+
+def polish_body(cr: ControlResult) -> dict | None:
+    p = cr.polish
+    if p is None:
+        return None
+    return {"outcome": p.outcome.value, "time_s": round(p.time_s, 6), "improvement": p.improvement,
+            "improvement_pct": p.improvement_pct, "reason": p.reason}
+
+
 def response_body(network: Network, state: MpcState, cr: ControlResult, schedule_id: str, request_id: str | None,
                   day: date, ensemble_size: int, timings: dict) -> dict:
     """The response body of a control result (``timings`` in s per stage)."""
@@ -183,8 +199,10 @@ def response_body(network: Network, state: MpcState, cr: ControlResult, schedule
         "status": cr.outcome.value, "reason": cr.reason, "s0": state.s0, "horizon": state.horizon,
         "state_time": state_time, "state_time_iso": iso_times(network, day, np.array([state_time]))[0],
         "service_day": day.isoformat(), "objective": cr.objective, "model_version": cr.model_version,
+        "stream": cr.stream, "quality": quality_body(cr),
         "provenance": {"source": cr.source, "rank": cr.rank, "networks_tried": cr.networks_tried,
-                       "ensemble_size": ensemble_size, "attempts": attempts, "model_version": cr.model_version},
+                       "ensemble_size": ensemble_size, "attempts": attempts, "model_version": cr.model_version,
+                       "polish": polish_body(cr)},
         "timings": {k: None if v is None else round(float(v), 6) for k, v in timings.items()},
         "decision": None, "schedule": None, "replayed": False,
     }

@@ -16,7 +16,8 @@ from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
 from service.api.runtime import Runtime
 from service.api.schemas import RescheduleRequest
-from service.control.controller import ControlResult, Outcome
+from service.control.controller import NOT_LP, ControlResult, Outcome
+from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError
 from service.mpc.solve import solve_milp
 from service.observability import metrics
@@ -52,7 +53,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     state = to_state(rt.network, req, rt.settings.horizon, rt.expected)
     t_state = time.perf_counter() - t0
     try:
-        cr = rt.controller.decide(state)
+        cr = rt.controller.decide(state, stream=req.stream or DEFAULT_STREAM)
     except StateError as exc:
         raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
                               "message": str(exc)}]) from exc
@@ -66,7 +67,9 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     try:
         stored = rt.repo.save(req.request_id, received_at, digest, body, NewDecision(
             id=schedule_id, s0=state.s0, status=cr.outcome.value, source=cr.source, objective=cr.objective,
-            model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
+            model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response,
+            stream=cr.stream, bound=None if cr.quality is None else cr.quality.bound,
+            certified_gap_pct=None if cr.quality is None else cr.quality.certified_gap_pct))
     except Exception as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
@@ -95,11 +98,15 @@ def _observe(cr: ControlResult, timings: dict) -> None:
         metrics.stage_seconds.labels(stage).observe(v)
     metrics.ensemble_attempts.observe(cr.networks_tried)
     for a in cr.attempts:
-        if a.source != "infer" and a.source != "fallback:milp":
+        if a.source not in NOT_LP:
             metrics.lp_iterations.observe(a.iterations)
     if ok:
         metrics.decisions_total.labels(cr.source).inc()
         metrics.last_decision_timestamp.set(time.time())
+    if cr.polish is not None:
+        metrics.polish_total.labels(cr.polish.outcome.value).inc()
+    if cr.quality is not None and cr.quality.certified_gap_pct is not None:
+        metrics.certified_gap.observe(cr.quality.certified_gap_pct / 100.0)
 
 
 def shadow_check(rt: Runtime, schedule_id: str, req: RescheduleRequest, served: float) -> None:

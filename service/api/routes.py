@@ -5,8 +5,9 @@ from __future__ import annotations
 import asyncio
 import re
 from datetime import datetime, timezone
+from typing import Annotated
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Header, Request
 from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
@@ -15,7 +16,7 @@ from service.api.deps import ReadAuth, RuntimeDep, WriteAuth
 from service.api.problems import MEDIA_TYPE, ProblemError
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
-from service.api.schemas import RescheduleRequest, RescheduleResponse
+from service.api.schemas import STREAM_MAX, STREAM_PATTERN, RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
 from service.control.controller import Outcome
@@ -45,10 +46,16 @@ def admit(rt: RuntimeDep) -> None:
              responses={200: {"model": RescheduleResponse, "description": "a schedule (status ok), or none with the "
                               "reason (status infeasible or budget_exhausted)"},
                         401: PROBLEM, 409: PROBLEM, 413: PROBLEM, 422: PROBLEM, 429: PROBLEM, 503: PROBLEM})
-async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONResponse:
+async def post_reschedule(
+        req: RescheduleRequest, rt: RuntimeDep,
+        x_resched_stream: Annotated[str | None, Header(
+            min_length=1, max_length=STREAM_MAX, pattern=STREAM_PATTERN,
+            description="the dispatch stream, when the body has no stream field (the field wins; both and "
+                        "different is a 422)")] = None) -> FastJSONResponse:
     """Reschedule the network from this state: the decision to apply now and the whole window."""
     if rt.state != ModelState.READY or rt.controller is None:
         raise _not_ready(rt)
+    req = with_stream(req, x_resched_stream)
     admit(rt)
     rt.inflight += 1
     try:
@@ -66,6 +73,20 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep) -> FastJSONRes
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
     return FastJSONResponse(body, background=task)
+
+
+def with_stream(req: RescheduleRequest, header: str | None) -> RescheduleRequest:
+    """The request with the stream of the X-Resched-Stream header when its body names none: the body field is
+    the primary way (it is stored with the request and part of its idempotency digest)."""
+    if header is None:
+        return req
+    if req.stream is None:
+        return req.model_copy(update={"stream": header})
+    if req.stream != header:
+        msg = f"stream {req.stream!r} in the body and {header!r} in X-Resched-Stream differ; send one"
+        raise ProblemError(422, "invalid-request", "The request does not match the schema", f"stream: {msg}",
+                           "invalid", errors=[{"field": "stream", "message": msg}])
+    return req
 
 
 def _stored(rt: Runtime, schedule_id: str) -> dict:

@@ -81,8 +81,9 @@ class Runtime:
             metrics.model_loaded.labels(predictor.version).set(1)
             self.controller = Controller(self.network, predictor, ControlConfig(
                 budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
-                warm_across_requests=s.warm_across_requests))
-            self._restore_previous_plan()
+                warm_across_requests=s.warm_across_requests, certify=True, polish_s=s.polish_s,
+                polish_mip_gap=s.polish_mip_gap, streams=s.streams))
+            self._restore_previous_plans()
             self.state = ModelState.WARMING
             t = time.perf_counter()
             spec = EpisodeSpec.draw(self.network, 0)
@@ -97,19 +98,25 @@ class Runtime:
         finally:
             self.refresh_ready()
 
-    def _restore_previous_plan(self) -> None:
-        """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
-        previous plan, survives a restart. Best effort: another case or horizon, or a database error, is skipped."""
+    def _restore_previous_plans(self) -> None:
+        """Hand the controller each stream's last stored schedule as its previous plan, so that fallback (a), the
+        shifted previous plan, survives a restart. Best effort: another case or horizon, or a database error, is
+        skipped (that stream's ladder starts from the initial plan)."""
         try:
-            body = self.repo.last_ok_response()
-            if body is None or body.get("horizon") != self.settings.horizon or body.get("schedule") is None:
-                return
-            integers = integers_from_body(self.network, body)
-        except Exception as exc:  # noqa: BLE001 - without it the ladder starts from the initial plan, as before
-            log.warning("previous plan not restored: %s: %s", type(exc).__name__, exc)
+            found = self.repo.last_ok_responses(self.settings.streams)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("previous plans not restored: %s: %s", type(exc).__name__, exc)
             return
-        self.controller.restore(int(body["s0"]), integers, self.settings.horizon)
-        log.info("previous plan restored from the decision for s0=%d", body["s0"])
+        for stream, body in found.items():  # oldest first, so the LRU order is kept
+            try:
+                if body.get("horizon") != self.settings.horizon or body.get("schedule") is None:
+                    continue
+                integers = integers_from_body(self.network, body)
+            except Exception as exc:  # noqa: BLE001
+                log.warning("previous plan of stream %r not restored: %s: %s", stream, type(exc).__name__, exc)
+                continue
+            self.controller.restore(int(body["s0"]), integers, self.settings.horizon, stream)
+            log.info("previous plan of stream %r restored from the decision for s0=%d", stream, body["s0"])
 
     def db_ok(self) -> bool:
         return ping(self.engine)
@@ -122,6 +129,8 @@ class Runtime:
     def close(self) -> None:
         """Graceful: finish control calls in flight, drop queued shadow checks, close the database."""
         self._stop.set()
+        if self.controller is not None:
+            self.controller.cancel()  # polishes in flight answer with their plans now
         self.executor.shutdown(wait=True)
         self.shadow_executor.shutdown(wait=False, cancel_futures=True)
         if self.controller is not None:

@@ -22,6 +22,8 @@ Duration = Annotated[float, Field(ge=0, le=MAX_TIME, allow_inf_nan=False)]
 Pax = Annotated[float, Field(ge=0, le=MAX_PAX, allow_inf_nan=False)]
 Rate = Annotated[float, Field(ge=0, le=MAX_RATE, allow_inf_nan=False)]
 Units = Annotated[int, Field(ge=0, le=64)]
+STREAM_PATTERN = r"^[A-Za-z0-9._:\-]+$"
+STREAM_MAX = 64
 
 
 def _pair(t):
@@ -72,6 +74,10 @@ class RescheduleRequest(BaseModel):
                                                   "(GET /network: horizon); absent: the server's")
     service_day: date | None = Field(None, description="date of the service day for the ISO times in the answer; "
                                                        "absent: the UTC date the request is received")
+    stream: str | None = Field(
+        None, min_length=1, max_length=STREAM_MAX, pattern=STREAM_PATTERN,
+        description="dispatch stream this state belongs to: each stream keeps its own warm start (LP basis and "
+                    "previous plan). Absent: the X-Resched-Stream header, else the stream 'default'")
     lines: list[LineStateIn] = Field(min_length=1, max_length=64,
                                      description="one entry per line of the network, any order, each once")
 
@@ -87,13 +93,36 @@ class AttemptOut(BaseModel):
     objective: float | None = Field(description="objective of a feasible attempt (linear cost index)")
 
 
+class PolishOut(BaseModel):
+    outcome: str = Field(description="improved (the MILP found a cheaper schedule: it is the answer), unchanged, "
+                                     "failed (the MILP raised or found nothing: the plan stands) or skipped")
+    time_s: float = Field(description="wall time of the polish (s)")
+    improvement: float = Field(description="objective decrease over the plan it started from (linear cost index)")
+    improvement_pct: float = Field(description="the same in % of that plan's objective")
+    reason: str | None = Field(description="why it was skipped or failed")
+
+
 class Provenance(BaseModel):
-    source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>; null without a schedule")
+    source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>, with +polish when the MILP "
+                                           "polish improved it; null without a schedule")
     rank: int | None = Field(description="rank of the winning ensemble member, null for a fallback")
     networks_tried: int = Field(description="ensemble members whose LP was solved")
     ensemble_size: int
     attempts: list[AttemptOut]
     model_version: str
+    polish: PolishOut | None = Field(None, description="what the MILP polish did; null without a schedule")
+
+
+class Quality(BaseModel):
+    """How far the schedule is proven to be from the optimum of this state's MILP at most."""
+
+    objective: float = Field(description="linear cost index of the schedule (the MPC objective)")
+    bound: float | None = Field(description="best proven lower bound on the objective of any schedule of this state; "
+                                            "null when none was found within the budget")
+    certified_gap_pct: float | None = Field(description="(objective - bound) / objective * 100: the answer is proven "
+                                                        "within this many % of the optimum; null without a bound")
+    bound_source: str | None = Field(description="milp (the dual bound of the polish or MILP fallback) or "
+                                                 "lp_relaxation (the optimum of the MILP's LP relaxation)")
 
 
 class Timings(BaseModel):
@@ -148,6 +177,8 @@ class RescheduleResponse(BaseModel):
     service_day: date
     objective: float | None = Field(description="linear cost index of the schedule (the MPC objective)")
     model_version: str
+    stream: str = Field("default", description="the dispatch stream the state was answered in")
+    quality: Quality | None = Field(None, description="the certified quality of the schedule; null without one")
     provenance: Provenance
     timings: Timings
     decision: Decision | None = Field(description="local service 2 on every platform: what to apply now")

@@ -7,8 +7,9 @@ ladder is (a) the shifted previous plan, (b) minimum composition in the planned 
 The whole call keeps to a wall-time budget: every solve gets the time that is left.
 
 An LP-checked answer is then certified and polished (:mod:`service.control.polish`): the LP relaxation of the
-MILP gives a lower bound, and with ``polish_s > 0`` the MILP, started from the answer, runs in the time left
-(at most ``polish_s``) and replaces it when it finds a cheaper schedule. Every answer carries a :class:`Quality`.
+MILP gives a lower bound, and with ``polish_s > 0`` the MILP, started from a network's answer, runs in the time
+left (at most ``polish_s``) and replaces it when it finds a cheaper schedule (fallback rungs are bounded, not
+polished: the ladder stays predictable, and its last rung is a MILP). Every answer carries a :class:`Quality`.
 Warm starts (the basis and the previous plan) are kept per dispatch stream (:mod:`service.control.streams`).
 
 Stages timed here: ``reduce`` (validation and problem assembly of the state), ``infer`` (the ensemble) and
@@ -187,8 +188,10 @@ class Controller:
                 bound = relaxation_bound(model, deadline - clock())
                 attempts.append(Attempt(RELAXATION, "optimal" if bound is not None else "none", clock() - t, 0, bound))
                 quality = quality.tightened(bound, BoundSource.LP_RELAXATION)
-            if cfg.polish_s > 0:
+            if cfg.polish_s > 0 and source.startswith("network:"):
                 res, source, quality, polished = self._polish(session, res, source, quality, deadline, attempts)
+            elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
+                polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
             return finish(Outcome.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
 
         # --- the ensemble

@@ -32,6 +32,15 @@ shadow_gap = Histogram("resched_shadow_gap", "Relative gap of served objectives 
                        buckets=(0.0, 0.001, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0), registry=REGISTRY)
 shadow_gap_last = Gauge("resched_shadow_gap_last", "Relative gap of the last shadow-checked decision", registry=REGISTRY)
 
+certified_gap = Histogram("resched_certified_gap_ratio",
+                          "Proven relative gap of each served schedule to the optimum: (objective - bound) / objective",
+                          buckets=(0.0, 0.0001, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 1.0),
+                          registry=REGISTRY)
+POLISH_OUTCOMES = ("improved", "unchanged", "failed", "skipped")
+polish_total = Counter("resched_polish", "MILP polishes of served schedules by outcome", ["outcome"], registry=REGISTRY)
+
+for _o in POLISH_OUTCOMES:
+    polish_total.labels(_o)
 for _o in OUTCOMES:  # export zeros so dashboards see every series from the start
     requests_total.labels(_o)
 for _s in STAGES:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, String
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, String
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
@@ -32,6 +32,7 @@ class DecisionRecord(Base):
     """The answer to one request. ``response`` is the full response body as served (without timings of persist)."""
 
     __tablename__ = "decisions"
+    __table_args__ = (Index("ix_decisions_stream_created_at", "stream", "created_at"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)  # the schedule id (uuid4 hex)
     request_pk: Mapped[int] = mapped_column(ForeignKey("requests.id", ondelete="CASCADE"), unique=True)
@@ -46,4 +47,7 @@ class DecisionRecord(Base):
     response: Mapped[dict] = mapped_column(JSON)
     shadow_objective: Mapped[float | None] = mapped_column(Float, nullable=True)
     shadow_gap: Mapped[float | None] = mapped_column(Float, nullable=True)
+    stream: Mapped[str] = mapped_column(String(64), server_default="default")  # the dispatch stream
+    bound: Mapped[float | None] = mapped_column(Float, nullable=True)  # proven lower bound on the objective
+    certified_gap_pct: Mapped[float | None] = mapped_column(Float, nullable=True)
     request: Mapped[RequestRecord] = relationship(back_populates="decision")

@@ -11,7 +11,7 @@ import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import sessionmaker
 
@@ -44,6 +44,9 @@ class NewDecision:
     provenance: dict
     timings: dict
     response: dict
+    stream: str = "default"
+    bound: float | None = None
+    certified_gap_pct: float | None = None
 
 
 class Repository:
@@ -73,7 +76,8 @@ class Repository:
             req.decision = DecisionRecord(
                 id=decision.id, created_at=datetime.now(timezone.utc), s0=decision.s0, status=decision.status,
                 source=decision.source, objective=decision.objective, model_version=decision.model_version,
-                provenance=decision.provenance, timings=decision.timings, response=decision.response)
+                provenance=decision.provenance, timings=decision.timings, response=decision.response,
+                stream=decision.stream, bound=decision.bound, certified_gap_pct=decision.certified_gap_pct)
             s.add(req)
             try:
                 s.commit()
@@ -93,6 +97,18 @@ class Repository:
             row = s.scalars(select(DecisionRecord).where(DecisionRecord.status == "ok")
                             .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
             return None if row is None else row.response
+
+    def last_ok_responses(self, limit: int) -> dict[str, dict]:
+        """The latest response with a schedule of each of the ``limit`` streams answered most recently, by stream
+        (the previous plans to restore at start-up, one per dispatch stream)."""
+        with self.sessions() as s:
+            latest = (select(DecisionRecord.stream, func.max(DecisionRecord.created_at).label("at"))
+                      .where(DecisionRecord.status == "ok").group_by(DecisionRecord.stream)
+                      .order_by(func.max(DecisionRecord.created_at).desc()).limit(limit).subquery())
+            rows = s.execute(select(DecisionRecord.stream, DecisionRecord.response, DecisionRecord.id).join(
+                latest, (DecisionRecord.stream == latest.c.stream) & (DecisionRecord.created_at == latest.c.at))
+                .where(DecisionRecord.status == "ok").order_by(DecisionRecord.created_at)).all()
+            return {stream: response for stream, response, _ in rows}  # oldest first: the LRU order to restore
 
     def get_decision(self, decision_id: str) -> dict | None:
         with self.sessions() as s:
