@@ -18,7 +18,7 @@ from service.api.runtime import Runtime
 from service.api.schemas import RescheduleRequest
 from service.control.controller import NOT_LP, ControlResult, Outcome
 from service.control.streams import DEFAULT_STREAM
-from service.errors import StateError
+from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
 from service.observability import metrics
 from service.storage.repository import NewDecision, body_hash
@@ -43,7 +43,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     if req.request_id is not None:
         try:
             found = rt.repo.find_request(req.request_id, digest)
-        except Exception as exc:
+        except StorageError as exc:
             raise _storage(exc) from exc
         if found is not None and found.conflict:
             raise _conflict(req.request_id)
@@ -54,9 +54,8 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
     t_state = time.perf_counter() - t0
     try:
         cr = rt.controller.decide(state, stream=req.stream or DEFAULT_STREAM)
-    except StateError as exc:
-        raise invalid_state([{"field": str(exc).split(":")[0], "line": None, "name": None, "index": [],
-                              "message": str(exc)}]) from exc
+    except StateError as exc:  # the validator's violations, named by the request's line index
+        raise invalid_state(req, exc) from exc
     timings = dict(cr.timings)
     timings["reduce"] = timings.get("reduce", 0.0) + t_state
     schedule_id = uuid.uuid4().hex
@@ -70,7 +69,7 @@ def handle(rt: Runtime, req: RescheduleRequest, received_at: datetime) -> tuple[
             model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response,
             stream=cr.stream, bound=None if cr.quality is None else cr.quality.bound,
             certified_gap_pct=None if cr.quality is None else cr.quality.certified_gap_pct))
-    except Exception as exc:
+    except StorageError as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
     timings["total"] = time.perf_counter() - t0

@@ -118,7 +118,7 @@ def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, mo
 
 def test_the_milp_fallback_is_bounded_by_its_own_dual_bound(tiny, plant_state, monkeypatch):
     import service.control.controller as c
-    from service.control.ensemble import EmptyEnsemble
+    from service.control.predictor import EmptyEnsemble
 
     bad = keep_order(tiny, 10, 4)
     monkeypatch.setattr(c, "initial_plan", lambda net, h: bad)
