@@ -29,13 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
+from service.control.controller import ControlConfig, Controller
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
 from service.mpc.solve import solve_milp
 from service.mpc.state import MpcState
 from service.network.case import Network, load_case
 
-RESULTS = Path(__file__).parent / "results"
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "bench" / "results"
 SEED0 = 900_000
 # Parts of the day by platform-0 window start (Beijing: s0 = 30 is about 06:04, 77 about 09:12, 124 about 12:20).
 PARTS = (("morning", 30, 77), ("midday", 77, 124), ("afternoon", 124, 170))
@@ -85,8 +87,10 @@ def references(net: Network, states, path: Path, time_limit: float) -> dict:
     cache = load(path)
     for part, seed, state in states:
         key, dg = str(seed), digest(state)
-        if key in cache and cache[key]["digest"] == dg:
-            continue
+        done = cache.get(key)
+        if done is not None and done["digest"] == dg and (done["status"] == "optimal"
+                                                           or done["time_limit_s"] >= time_limit):
+            continue  # solved, or stopped at a limit at least as long as this one
         t = time.perf_counter()
         res = solve_milp(net, state, time_limit, 1e-4)
         cache[key] = {"part": part, "s0": state.s0, "digest": dg, "status": res.status.value,
@@ -98,6 +102,59 @@ def references(net: Network, states, path: Path, time_limit: float) -> dict:
     return cache
 
 
+def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s: float) -> dict:
+    """One answer of a fresh controller (cold: no basis or plan of another state), as the service configures it."""
+    ctl = Controller(net, predictor, ControlConfig(budget_s=budget_s, milp_s=min(5.0, budget_s), certify=True,
+                                                   polish_s=polish_s, polish_mip_gap=1e-3))
+    t = time.perf_counter()
+    res = ctl.decide(state)
+    latency = time.perf_counter() - t
+    ctl.close()
+    learned = next((a.objective for a in res.attempts if a.source.startswith(("network:", "fallback:"))
+                    and a.objective is not None), None)
+    q, p = res.quality, res.polish
+    return {"latency_s": latency, "outcome": res.outcome.value, "source": res.source, "objective": res.objective,
+            "learned_objective": learned, "bound": q and q.bound, "bound_source": q and q.bound_source and q.bound_source.value,
+            "certified_gap_pct": q and q.certified_gap_pct, "polish": p and p.outcome.value,
+            "polish_time_s": p and p.time_s, "polish_reason": p and p.reason, "timings": res.timings}
+
+
+def gap_pct(objective: float | None, reference: float) -> float | None:
+    return None if objective is None else (objective - reference) / abs(reference) * 100
+
+
+def stats(xs) -> dict:
+    a = np.asarray([x for x in xs if x is not None], float)
+    if a.size == 0:
+        return {"n": 0}
+    return {"n": int(a.size), "mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "max": float(a.max())}
+
+
+def summarise(rows: list[dict], polish: list[float]) -> dict:
+    out = {}
+    for ps in polish:
+        mine = [r for r in rows if r["polish_s"] == ps]
+        block = {"latency_s": stats([r["latency_s"] for r in mine])}
+        for part in [name for name, _, _ in PARTS] + ["all"]:
+            sel = [r for r in mine if part in ("all", r["part"])]
+            block[part] = {"states": len(sel),
+                           "gap_to_optimum_pct": stats([r["gap_to_optimum_pct"] for r in sel]),
+                           "certified_gap_pct": stats([r["certified_gap_pct"] for r in sel]),
+                           "latency_s": stats([r["latency_s"] for r in sel]),
+                           "polish": {o: sum(r["polish"] == o for r in sel)
+                                      for o in ("improved", "unchanged", "failed", "skipped")}}
+        block["targets_met"] = {
+            "gap_to_optimum_mean_le_0.1_pct_every_part": all(
+                block[p]["gap_to_optimum_pct"].get("mean", 9e9) <= 0.1 for p, _, _ in PARTS),
+            "gap_to_optimum_max_le_0.5_pct_every_part": all(
+                block[p]["gap_to_optimum_pct"].get("max", 9e9) <= 0.5 for p, _, _ in PARTS),
+            "certified_gap_le_1_pct_every_answer": block["all"]["certified_gap_pct"].get("max", 9e9) <= 1.0,
+            "latency_max_le_cap_plus_1_s": block["latency_s"]["max"] <= ps + 1.0,
+        }
+        out[f"polish_{ps:g}s"] = block
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--case", default="beijing")
@@ -105,6 +162,8 @@ def main() -> int:
     ap.add_argument("--reference-limit", type=float, default=1800.0)
     ap.add_argument("--references-only", action="store_true")
     ap.add_argument("--polish", type=float, nargs="+", default=[0.0, 2.0, 5.0, 10.0])
+    ap.add_argument("--budget", type=float, default=10.0, help="the control budget (RESCHED_BUDGET_S)")
+    ap.add_argument("--fresh", action="store_true", help="recompute the controller runs (the references stay cached)")
     ap.add_argument("--out", type=Path, default=RESULTS / "anytime.json")
     args = ap.parse_args()
     net = load_case(args.case)
@@ -113,9 +172,42 @@ def main() -> int:
     refs = references(net, states, RESULTS / "anytime-reference.json", args.reference_limit)
     if args.references_only:
         return 0
-    from bench.anytime_runs import run_all
+    import torch
 
-    return run_all(net, states, refs, args, platform.platform())
+    from service.control.registry import load_predictor
+
+    predictor = load_predictor(REPO / "models", net)
+    torch.set_num_threads(1)  # as the service sets it (RESCHED_TORCH_THREADS)
+    run_one(net, predictor, states[0][2], 0.0, args.budget)  # torch's first call is slow: not a measurement
+    runs_path = RESULTS / "anytime-runs.json"
+    runs = {} if args.fresh else load(runs_path)
+    for ps in args.polish:
+        for part, seed, state in states:
+            key = f"{ps:g}:{seed}"
+            if key in runs:
+                continue
+            row = run_one(net, predictor, state, ps, args.budget)
+            row |= {"part": part, "seed": seed, "s0": state.s0, "polish_s": ps}
+            runs[key] = row
+            save(runs_path, runs)
+            print(f"polish {ps:>4g} s  {part:<9} s0={state.s0:>3} {row['source']!s:<18} {row['latency_s']:6.2f} s  "
+                  f"gap {gap_pct(row['objective'], refs[str(seed)]['objective'])} %  "
+                  f"certified {row['certified_gap_pct']} %  {row['polish']}", flush=True)
+    rows = []
+    for r in runs.values():  # the gaps against the references as cached now (a reference may have been re-solved)
+        if r["polish_s"] in args.polish:
+            ref = refs[str(r["seed"])]
+            rows.append(r | {"reference": ref["objective"], "reference_status": ref["status"],
+                             "gap_to_optimum_pct": gap_pct(r["objective"], ref["objective"])})
+    summary = {"case": args.case, "states": len(states), "budget_s": args.budget, "machine": platform.platform(),
+               "shared_machine": "2 cores shared with five other engineers' jobs: latencies are upper bounds",
+               "reference": {"mip_rel_gap": 1e-4, "time_limit_s": args.reference_limit,
+                             "optimal": sum(refs[str(s)]["status"] == "optimal" for _, s, _ in states),
+                             "time_s": stats([refs[str(s)]["time_s"] for _, s, _ in states])},
+               "results": summarise(rows, args.polish)}
+    save(args.out, {"summary": summary, "rows": rows})
+    print(json.dumps(summary, indent=1))
+    return 0
 
 
 if __name__ == "__main__":

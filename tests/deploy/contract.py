@@ -23,10 +23,11 @@ SERVE_COMMAND = (DEPLOY / "serve_command.txt").read_text().strip()
 SERVE_ARGV = shlex.split(SERVE_COMMAND)
 MIGRATE_ARGV = ["resched", "db", "upgrade"]
 
-COUNTERS = {"resched_requests_total", "resched_decisions_total"}
+COUNTERS = {"resched_requests_total", "resched_decisions_total", "resched_polish_total"}
 GAUGES = {"resched_model_loaded", "resched_last_decision_timestamp_seconds", "resched_ready",
           "resched_shadow_gap_last"}
-HISTOGRAMS = {"resched_stage_seconds", "resched_ensemble_attempts", "resched_lp_iterations", "resched_shadow_gap"}
+HISTOGRAMS = {"resched_stage_seconds", "resched_ensemble_attempts", "resched_lp_iterations", "resched_shadow_gap",
+              "resched_certified_gap_ratio"}
 HISTOGRAM_SUFFIXES = ("_bucket", "_sum", "_count")
 
 #: Every series name a query may use: counters and gauges as named, histograms with their suffixes.
@@ -34,7 +35,7 @@ EXPOSED = COUNTERS | GAUGES | {h + s for h in HISTOGRAMS for s in HISTOGRAM_SUFF
 
 OUTCOMES = {"ok", "infeasible", "invalid", "unauthorized", "conflict", "overloaded", "too_large", "error"}
 STAGES = {"reduce", "infer", "solve", "persist", "total"}
-SOURCE = re.compile(r"^(network:\d+|fallback:(shift|min_units|milp))$")
+SOURCE = re.compile(r"^(network:\d+(\+polish)?|fallback:(shift|min_units|milp))$")
 CONTROL_STEP_S = 240
 
 
