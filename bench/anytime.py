@@ -34,7 +34,8 @@ from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
 from service.mpc.solve import solve_milp
 from service.mpc.state import MpcState
-from service.network.case import Network, load_case
+from service.network.case import Network
+from service.network.loader import load_case
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
@@ -113,7 +114,7 @@ def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s:
     learned = next((a.objective for a in res.attempts if a.source.startswith(("network:", "fallback:"))
                     and a.objective is not None), None)
     q, p = res.quality, res.polish
-    return {"latency_s": latency, "outcome": res.outcome.value, "source": res.source, "objective": res.objective,
+    return {"latency_s": latency, "outcome": res.status.value, "source": res.source, "objective": res.objective,
             "learned_objective": learned, "bound": q and q.bound, "bound_source": q and q.bound_source and q.bound_source.value,
             "certified_gap_pct": q and q.certified_gap_pct, "polish": p and p.outcome.value,
             "polish_time_s": p and p.time_s, "polish_reason": p and p.reason, "timings": res.timings}

@@ -30,7 +30,7 @@ from service.control.controller import NOT_LP, ControlConfig, Controller
 from service.control.registry import load_predictor
 from service.mpc.episode import EpisodeSpec, max_steps, scenario
 from service.mpc.plant import Plant
-from service.network.case import load_case
+from service.network.loader import load_case
 
 REPO = Path(__file__).resolve().parents[1]
 SEED0 = 910_000
@@ -68,7 +68,7 @@ def run(net, predictor, horizon: int, steps: int, n: int, mode: str) -> list[dic
             stream = f"stream-{i}" if mode == "interleaved_per_stream" else "default"
             res = ctl.decide(plant.state(horizon), stream=stream)
             if res.result is None:
-                raise SystemExit(f"{mode} step {step} episode {i}: {res.outcome}: {res.reason}: "
+                raise SystemExit(f"{mode} step {step} episode {i}: {res.status}: {res.reason}: "
                                  f"{[(a.source, a.status, round(a.time, 2)) for a in res.attempts]}")
             rows.append({"episode": i, "step": step, "iterations": lp_iterations(res), "source": res.source})
             plant.apply(res.decision())

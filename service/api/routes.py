@@ -19,7 +19,7 @@ from service.api.runtime import ModelState, Runtime
 from service.api.schemas import STREAM_MAX, STREAM_PATTERN, RescheduleRequest, RescheduleResponse
 from service.api.svg import diagram
 from service.api.version import API_VERSION
-from service.control.controller import Outcome
+from service.control.controller import ControlStatus
 from service.mpc.state import HISTORY
 from service.observability import metrics
 
@@ -64,7 +64,7 @@ async def post_reschedule(
     finally:
         rt.inflight -= 1
     task = None
-    if (rt.settings.shadow_milp and cr is not None and cr.outcome == Outcome.OK
+    if (rt.settings.shadow_milp and cr is not None and cr.status == ControlStatus.OK
             and rt.shadow_slot.acquire(blocking=False)):
         def submit():
             try:

@@ -13,7 +13,7 @@ polished: the ladder stays predictable, and its last rung is a MILP). Every answ
 Warm starts (the basis and the previous plan) are kept per dispatch stream (:mod:`service.control.streams`).
 
 Stages timed here: ``reduce`` (validation and problem assembly of the state), ``infer`` (the ensemble) and
-``solve`` (every LP/MILP attempt). The outcome is data (:class:`ControlResult`); only misuse raises.
+``solve`` (every LP/MILP attempt). The answer is data (:class:`ControlResult` with a :class:`ControlStatus`); only misuse raises.
 """
 
 from __future__ import annotations
@@ -31,19 +31,19 @@ from service.control.polish import MIN_POLISH_S, BoundSource, Polish, PolishOutc
 from service.control.streams import DEFAULT_STREAM, StreamCache
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
 from service.mpc.validation import check_state
 from service.network.case import Network
 
-SHIFT, MIN_UNITS, MILP = "fallback:shift", "fallback:min_units", "fallback:milp"
+SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
 POLISH, RELAXATION = "polish", "bound:lp_relaxation"  # attempt sources of the certificate and the polish
 NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION})  # attempts that are not a fixed-integer LP solve
 RESERVE_S = 0.05  # s kept back from the polish for reading its schedule, so the answer stays inside the budget
 
 
-class Outcome(StrEnum):
+class ControlStatus(StrEnum):
     """What a control call produced. Only ``ok`` carries a schedule."""
 
     OK = "ok"
@@ -78,7 +78,7 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class ControlResult:
-    outcome: Outcome
+    status: ControlStatus
     source: str | None  # "network:<rank>" or a fallback name; None without a schedule
     result: MpcResult | None
     attempts: tuple[Attempt, ...]
@@ -102,7 +102,7 @@ class ControlResult:
 
     def decision(self) -> Decision:
         if self.result is None:
-            raise ValueError(f"a {self.outcome} control result carries no decision")
+            raise ValueError(f"a {self.status} control result carries no decision")
         return self.result.decision()
 
 
@@ -173,11 +173,11 @@ class Controller:
         t2 = clock()
         timings = {"reduce": t1 - t0, "infer": t2 - t1}
 
-        def finish(outcome, source, res, tried, reason=None, basis=None, quality=None, polished=None):
+        def finish(status, source, res, tried, reason=None, basis=None, quality=None, polished=None):
             timings["solve"] = clock() - t2
-            out = ControlResult(outcome, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason,
+            out = ControlResult(status, source, res, tuple(attempts), tried, self.ensemble.version, timings, reason,
                                 quality, polished, stream)
-            if outcome == Outcome.OK and (record or warm.basis is None):
+            if status == ControlStatus.OK and (record or warm.basis is None):
                 self.streams.update(stream, state.horizon, basis if cfg.warm_across_requests else None,
                                     (state.s0, res.integers) if record else None)
             return out
@@ -195,14 +195,14 @@ class Controller:
                 res, source, quality, polished = self._polish(session, res, source, quality, deadline, attempts)
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
                 polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
-            return finish(Outcome.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
+            return finish(ControlStatus.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
 
         # --- the ensemble
         tried = 0
         k = max(1, cfg.top_k)
         for start in range(0, len(candidates), k):
             if deadline - clock() <= 0:
-                return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+                return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                               f"the {cfg.budget_s} s budget ran out after {tried} ensemble members")
             batch = list(enumerate(candidates[start:start + k], start))
             tried += len(batch)
@@ -219,17 +219,17 @@ class Controller:
             shift = prev[1]  # the same state again (a retry): the same plan
         else:
             shift = initial_plan(self.network, state.horizon)
-        for source, ints in ((SHIFT, shift), (MIN_UNITS, keep_order(self.network, state.horizon))):
+        for source, ints in ((SHIFT, shift), (KEEP_ORDER, keep_order(self.network, state.horizon))):
             left = deadline - clock()
             if left <= 0:
-                return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+                return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                               f"the {cfg.budget_s} s budget ran out before {source}")
             res = self._attempt(session.model, source, ints, left, attempts)
             if res.status.feasible:
                 return conclude(source, res, session.model, tried)
         left = min(cfg.milp_s, deadline - clock())
         if left <= 0:
-            return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
+            return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried, f"the {cfg.budget_s} s budget ran out before {MILP}")
         t = clock()
         # A short MILP, warm-started from the best prediction (or the shifted plan): an incumbent from the start.
         milp = HighsModel(session.problem, cfg.highs_threads)
@@ -239,13 +239,13 @@ class Controller:
             res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
         if res.status.feasible:
-            return finish(Outcome.OK, MILP, res, tried, quality=Quality(res.objective, None, None).tightened(
+            return finish(ControlStatus.OK, MILP, res, tried, quality=Quality(res.objective, None, None).tightened(
                 res.bound, BoundSource.MILP), polished=Polish(PolishOutcome.SKIPPED, reason="the answer is the MILP's"))
-        if res.status == Status.INFEASIBLE:
-            return finish(Outcome.INFEASIBLE, None, None, tried,
+        if res.status == SolveStatus.INFEASIBLE:
+            return finish(ControlStatus.INFEASIBLE, None, None, tried,
                           "no schedule satisfies the constraints: every ensemble member and fallback plan is infeasible "
                           "and the MILP proves the state infeasible (check depot stock, history times and compositions)")
-        return finish(Outcome.BUDGET_EXHAUSTED, None, None, tried,
+        return finish(ControlStatus.BUDGET_EXHAUSTED, None, None, tried,
                       f"no feasible schedule found: the MILP ended with status {res.status.value} within {left:.3g} s")
 
     # ------------------------------------------------------------------------------------------ helpers
@@ -257,7 +257,7 @@ class Controller:
             res = model.solve_fixed(ints, time_limit)
         except ValueError as exc:  # a prediction of the wrong shape (StateError): that member is skipped
             attempts.append(Attempt(source, f"error: {exc}"[:200], self.clock() - t))
-            return MpcResult(Status.ERROR, None, None, None, 0.0, 0)
+            return MpcResult(SolveStatus.ERROR, None, None, None, 0.0, 0)
         attempts.append(Attempt(source, res.status.value, self.clock() - t, res.iterations, res.objective))
         return res
 

@@ -6,11 +6,11 @@ import threading
 import numpy as np
 import pytest
 
-from service.control.controller import POLISH, RESERVE_S, ControlConfig, Controller, Outcome
+from service.control.controller import POLISH, RESERVE_S, ControlConfig, Controller, ControlStatus
 from service.control.polish import BoundSource, PolishOutcome, Quality
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
-from service.mpc.results import MpcResult, Status
+from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.solve import LpSession, solve_lp
 from service.mpc.state import Integers
 from tests.conftest import plant_for
@@ -42,7 +42,7 @@ def test_polished_objective_and_bound_bracket_the_brute_force_optimum(tiny, seed
     tol = 1e-6 * abs(optimum)
     # polish with a gap small enough that the relaxation cannot certify the plan away
     res = Controller(tiny, ens, ControlConfig(polish_s=5.0, polish_mip_gap=1e-9)).decide(state)
-    assert res.outcome == Outcome.OK and res.polish.outcome == PolishOutcome.IMPROVED
+    assert res.status == ControlStatus.OK and res.polish.outcome == PolishOutcome.IMPROVED
     assert res.source == "network:0+polish" and res.rank == 0
     assert res.objective <= learned.objective and res.polish.improvement > 0
     assert res.polish.improvement == pytest.approx(learned.objective - res.objective, rel=1e-9)
@@ -71,7 +71,7 @@ def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny,
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=0.5, polish_s=5.0, polish_mip_gap=1e-9),
                      clock=lambda: 100.0)
     res = ctl.decide(plant_state)
-    assert res.outcome == Outcome.OK and seen == [pytest.approx(0.5 - RESERVE_S)]
+    assert res.status == ControlStatus.OK and seen == [pytest.approx(0.5 - RESERVE_S)]
     assert ctl.decide(plant_state, budget_s=0.2) and seen[-1] == pytest.approx(0.2 - RESERVE_S)
     # a cap below the budget is the limit
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=10.0, polish_s=1.5, polish_mip_gap=1e-9),
@@ -92,7 +92,7 @@ def test_a_polish_that_raises_keeps_the_learned_answer(tiny, plant_state, monkey
     ens = FixedPredictor(tiny, [3])
     res = Controller(tiny, ens, ControlConfig(polish_s=5.0, polish_mip_gap=1e-9)).decide(plant_state)
     learned = solve_lp(tiny, plant_state, ens.candidates[0])
-    assert res.outcome == Outcome.OK and res.source == "network:0"
+    assert res.status == ControlStatus.OK and res.source == "network:0"
     assert res.objective == pytest.approx(learned.objective, rel=1e-9)
     assert res.polish.outcome == PolishOutcome.FAILED and "exploded" in res.polish.reason
     assert res.quality.bound_source == BoundSource.LP_RELAXATION  # the certificate does not need the polish
@@ -105,7 +105,7 @@ def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, mo
 
     def stuck(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
         assert cancelled.wait(30), "the guard never cancelled the polish"
-        return MpcResult(Status.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
+        return MpcResult(SolveStatus.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
 
     monkeypatch.setattr(HighsModel, "solve_milp", stuck)
     monkeypatch.setattr(HighsModel, "cancel", lambda self: cancelled.set())
