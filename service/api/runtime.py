@@ -83,7 +83,7 @@ class Runtime:
             metrics.model_loaded.labels(predictor.version).set(1)
             self.controller = Controller(self.network, predictor, ControlConfig(
                 budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k, highs_threads=s.highs_threads,
-                warm_across_requests=s.warm_across_requests, certify=True, polish_s=s.polish_s,
+                warm_across_requests=s.warm_across_requests, certify=s.certify, polish_s=s.polish_s,
                 polish_mip_gap=s.polish_mip_gap, streams=s.streams))
             self._restore_previous_plans()
             self.state = ModelState.WARMING

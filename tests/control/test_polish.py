@@ -136,3 +136,9 @@ def test_quality_gap_and_tightening():
     assert q.tightened(180.0, BoundSource.MILP) is q  # a weaker bound changes nothing
     assert q.tightened(199.0, BoundSource.MILP).bound_source == BoundSource.MILP
     assert q.tightened(200.0 + 1e-9, BoundSource.MILP).certified_gap_pct == 0.0  # a bound a tolerance above
+
+
+def test_without_certificate_or_polish_the_answer_has_no_bound(tiny, plant_state):
+    res = Controller(tiny, FixedPredictor(tiny, [2]), ControlConfig(certify=False, polish_s=0.0)).decide(plant_state)
+    assert res.status == ControlStatus.OK and res.quality.bound is None and res.quality.certified_gap_pct is None
+    assert [a.source for a in res.attempts] == ["network:0"]  # no relaxation solve: today's latency
