@@ -85,38 +85,51 @@ def relaxation_bound(model: HighsModel, time_limit: float) -> float | None:
 
 
 def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: float, threads: int = 1,
-           guard_s: float = 0.5, running: set | None = None, lock: threading.Lock | None = None,
+           guard_s: float = 0.25, running: set | None = None, lock: threading.Lock | None = None,
            clock: Callable[[], float] = time.perf_counter) -> tuple[MpcResult | None, Polish]:
     """Run the MILP of ``problem`` from ``plan`` for at most ``time_limit`` s: ``(the MILP's result or None, Polish)``.
 
     The result is the answer only when the outcome is ``improved``; otherwise it is returned for its bound.
 
-    HiGHS keeps to ``time_limit`` at its own checkpoints; a guard timer cancels the solve ``guard_s`` later in
-    case a checkpoint is far apart (e.g. a long presolve), and a cancelled solve keeps ``plan``. ``running`` (a set
-    under ``lock``) holds the model while it solves so that the owner can cancel it, e.g. at shutdown.
+    HiGHS keeps to ``time_limit`` at its own checkpoints, which can be far apart (a long presolve, a sub-MIP
+    heuristic, or a loaded machine: up to 2 s past a 5 s limit were seen). So the solve runs in its own thread and
+    the caller waits at most ``time_limit + guard_s``: then it cancels the solve and answers with ``plan`` at once,
+    while the cancelled solve winds down in the background (its result is dropped). ``running`` (a set under
+    ``lock``) holds the model until its solve has ended, so that the owner can cancel it, e.g. at shutdown.
     Never raises: a failure is an outcome.
     """
     t0 = clock()
-    model = None
-    timer = None
     try:
         model = HighsModel(problem, threads)
         model.interruptible()
-        if running is not None and lock is not None:
-            with lock:
-                running.add(model)
-        timer = threading.Timer(time_limit + guard_s, model.cancel)
-        timer.daemon = True
-        timer.start()
-        res = model.solve_milp(time_limit, mip_rel_gap, start_point=plan.primal)
     except Exception as exc:  # noqa: BLE001 - the learned plan stands whatever the polish does
         return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(exc).__name__}: {exc}"[:200])
-    finally:
-        if timer is not None:
-            timer.cancel()
-        if model is not None and running is not None and lock is not None:
-            with lock:
-                running.discard(model)
+    box: dict = {}
+    ended = threading.Event()
+
+    def solve() -> None:
+        try:
+            box["res"] = model.solve_milp(time_limit, mip_rel_gap, start_point=plan.primal)
+        except Exception as exc:  # noqa: BLE001
+            box["exc"] = exc
+        finally:
+            if running is not None and lock is not None:
+                with lock:
+                    running.discard(model)
+            ended.set()
+
+    if running is not None and lock is not None:
+        with lock:
+            running.add(model)
+    threading.Thread(target=solve, name="polish", daemon=True).start()
+    if not ended.wait(time_limit + guard_s):
+        model.cancel()
+        return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=(
+            f"HiGHS was still running {guard_s:g} s after its {time_limit:.3g} s limit: cancelled, the plan stands"))
+    if "exc" in box:
+        exc = box["exc"]
+        return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(exc).__name__}: {exc}"[:200])
+    res = box["res"]
     spent = clock() - t0
     if not res.status.feasible or res.objective is None:  # its bound (if any) still counts
         return res, Polish(PolishOutcome.FAILED, spent, status=res.status.value,

@@ -2,6 +2,7 @@
 
 import itertools
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -113,7 +114,31 @@ def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, mo
     ctl = Controller(tiny, ens, ControlConfig(budget_s=0.3, polish_s=5.0, polish_mip_gap=1e-9, polish_guard_s=0.05))
     res = ctl.decide(plant_state)
     assert cancelled.is_set() and res.source == "network:0" and res.polish.outcome == PolishOutcome.FAILED
+    assert res.polish.status == "cancelled" and "limit" in res.polish.reason
+    for _ in range(500):  # the cancelled solve winds down in its thread, then leaves the running set
+        if not ctl._polishing:
+            break
+        time.sleep(0.01)
     assert ctl._polishing == set()
+
+
+def test_an_answer_does_not_wait_for_a_solve_that_ignores_the_cancel(tiny, plant_state, monkeypatch):
+    """HiGHS may not reach a checkpoint for a while: the controller answers with the plan and leaves the solve."""
+    release = threading.Event()
+
+    def deaf(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
+        release.wait(30)  # ignores cancel() until the test lets it go
+        return MpcResult(SolveStatus.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
+
+    monkeypatch.setattr(HighsModel, "solve_milp", deaf)
+    ens = FixedPredictor(tiny, [3])
+    ctl = Controller(tiny, ens, ControlConfig(budget_s=0.3, polish_s=5.0, polish_mip_gap=1e-9, polish_guard_s=0.05))
+    try:
+        res = ctl.decide(plant_state)
+        assert not release.is_set() and res.source == "network:0" and res.polish.status == "cancelled"
+        assert len(ctl._polishing) == 1  # still running in the background, reachable by cancel()
+    finally:
+        release.set()
 
 
 def test_the_milp_fallback_is_bounded_by_its_own_dual_bound(tiny, plant_state, monkeypatch):
