@@ -86,7 +86,9 @@ def main() -> int:
                 cold_wall = time.perf_counter() - t
                 row = {"seed": seed, "s0": state.s0, "latency": latency, "source": ans["provenance"]["source"],
                        "tried": ans["provenance"]["networks_tried"], "timings": ans["timings"],
-                       "objective": ans["objective"], "cold_lp": cold_wall, "cold_lp_objective": cold.objective}
+                       "objective": ans["objective"], "cold_lp": cold_wall, "cold_lp_objective": cold.objective,
+                       "certified_gap_pct": (ans.get("quality") or {}).get("certified_gap_pct"),
+                       "polish": ((ans["provenance"].get("polish")) or {}).get("outcome")}
                 if not args.no_milp and (args.milp_states is None or len(rows) < args.milp_states):
                     for gap in (1e-3, 1e-4):
                         t = time.perf_counter()
@@ -113,9 +115,13 @@ def main() -> int:
         "stages_s": {k: stats([r["timings"][k] for r in rows]) for k in ("reduce", "infer", "solve", "persist", "total")},
         "sources": {s: sum(r["source"] == s for r in rows) for s in sorted({r["source"] for r in rows})},
         "ratios": {"p50_latency_over_p50_cold_lp": lat["p50"] / cold["p50"]},
+        "polish": {o: sum(r["polish"] == o for r in rows) for o in sorted({str(r["polish"]) for r in rows})},
         "targets": {"p50_latency_over_p50_cold_lp": "<= 0.5", "milp_1e-3_mean_over_latency_mean": ">= 25",
                     "milp_1e-4_max_over_latency_max": ">= 100"},
     }
+    gaps = [r["certified_gap_pct"] for r in rows if r["certified_gap_pct"] is not None]
+    if gaps:
+        summary["certified_gap_pct"] = stats(gaps)
     with_milp = [r for r in rows if "milp_1e-03" in r]
     if with_milp:  # ratios on the states that have the MILP references
         lat_m = stats([r["latency"] for r in with_milp])
