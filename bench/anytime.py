@@ -107,17 +107,18 @@ def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s:
     """One answer of a fresh controller (cold: no basis or plan of another state), as the service configures it."""
     ctl = Controller(net, predictor, ControlConfig(budget_s=budget_s, milp_s=min(5.0, budget_s), certify=True,
                                                    polish_s=polish_s, polish_mip_gap=1e-3))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     res = ctl.decide(state)
-    latency = time.perf_counter() - t
+    latency, cpu = time.perf_counter() - t, time.process_time() - c
     ctl.close()
     learned = next((a.objective for a in res.attempts if a.source.startswith(("network:", "fallback:"))
                     and a.objective is not None), None)
     q, p = res.quality, res.polish
-    return {"latency_s": latency, "outcome": res.status.value, "source": res.source, "objective": res.objective,
+    return {"latency_s": latency, "cpu_s": cpu, "outcome": res.status.value, "source": res.source, "objective": res.objective,
             "learned_objective": learned, "bound": q and q.bound, "bound_source": q and q.bound_source and q.bound_source.value,
             "certified_gap_pct": q and q.certified_gap_pct, "polish": p and p.outcome.value,
-            "polish_time_s": p and p.time_s, "polish_reason": p and p.reason, "timings": res.timings}
+            "polish_time_s": p and p.time_s, "polish_reason": p and p.reason, "timings": res.timings,
+            "attempts": [[a.source, a.status, round(a.time, 4), a.iterations] for a in res.attempts]}
 
 
 def gap_pct(objective: float | None, reference: float) -> float | None:
@@ -135,7 +136,8 @@ def summarise(rows: list[dict], polish: list[float]) -> dict:
     out = {}
     for ps in polish:
         mine = [r for r in rows if r["polish_s"] == ps]
-        block = {"latency_s": stats([r["latency_s"] for r in mine])}
+        block = {"latency_s": stats([r["latency_s"] for r in mine]), "cpu_s": stats([r.get("cpu_s") for r in mine]),
+                 "polish_time_s": stats([r["polish_time_s"] for r in mine if r["polish"] in ("improved", "unchanged")])}
         for part in [name for name, _, _ in PARTS] + ["all"]:
             sel = [r for r in mine if part in ("all", r["part"])]
             block[part] = {"states": len(sel),
@@ -154,6 +156,35 @@ def summarise(rows: list[dict], polish: list[float]) -> dict:
         }
         out[f"polish_{ps:g}s"] = block
     return out
+
+
+def report(summary: dict) -> str:
+    """The summary as a short markdown table (bench/results/anytime.md), written from the same figures."""
+    ref = summary["reference"]
+    lines = [f"# Anytime answers: polish off / on ({summary['case']}, {summary['states']} held-out states)", "",
+             f"`python -m bench.anytime` on {summary['machine']}; {summary['shared_machine']}. Budget "
+             f"{summary['budget_s']:g} s. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
+             f"{ref['optimal']} of {summary['states']} (the others: best known). Gap to optimum = (objective - "
+             "reference) / reference; certified gap = (objective - bound) / objective; both in %.", "",
+             "| polish | part | latency p50 / max (s) | CPU p50 / max (s) | gap to optimum mean / max | certified mean / max "
+             "| improved / unchanged / failed / skipped |", "|---|---|---|---|---|---|---|"]
+    for name, block in summary["results"].items():
+        for part in ("morning", "midday", "afternoon", "all"):
+            b = block[part]
+            g, c, lat = b["gap_to_optimum_pct"], b["certified_gap_pct"], b["latency_s"]
+            cpu = block["cpu_s"] if part == "all" else {}
+            po = b["polish"]
+            f = lambda d, k, fmt: format(d[k], fmt) if k in d else "-"  # noqa: E731
+            lines.append(f"| {name.removeprefix('polish_')} | {part} | {f(lat, 'p50', '.2f')} / {f(lat, 'max', '.2f')} "
+                         f"| {f(cpu, 'p50', '.2f')} / {f(cpu, 'max', '.2f')} "
+                         f"| {f(g, 'mean', '.3f')} / {f(g, 'max', '.3f')} ({g['n']}) | {f(c, 'mean', '.3f')} / "
+                         f"{f(c, 'max', '.3f')} ({c['n']}) | {po['improved']} / {po['unchanged']} / {po['failed']} / "
+                         f"{po['skipped']} |")
+    lines += ["", "Targets (issue 16) per polish setting:", ""]
+    for name, block in summary["results"].items():
+        met = ", ".join(f"{k}: {'met' if v else 'NOT met'}" for k, v in block["targets_met"].items())
+        lines.append(f"- {name}: {met}")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> int:
@@ -207,6 +238,7 @@ def main() -> int:
                              "time_s": stats([refs[str(s)]["time_s"] for _, s, _ in states])},
                "results": summarise(rows, args.polish)}
     save(args.out, {"summary": summary, "rows": rows})
+    args.out.with_suffix(".md").write_text(report(summary))
     print(json.dumps(summary, indent=1))
     return 0
 

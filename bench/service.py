@@ -115,7 +115,7 @@ def main() -> int:
         "stages_s": {k: stats([r["timings"][k] for r in rows]) for k in ("reduce", "infer", "solve", "persist", "total")},
         "sources": {s: sum(r["source"] == s for r in rows) for s in sorted({r["source"] for r in rows})},
         "ratios": {"p50_latency_over_p50_cold_lp": lat["p50"] / cold["p50"]},
-        "polish": {o: sum(r["polish"] == o for r in rows) for o in sorted({str(r["polish"]) for r in rows})},
+        "polish": {o: sum(str(r["polish"]) == o for r in rows) for o in sorted({str(r["polish"]) for r in rows})},
         "targets": {"p50_latency_over_p50_cold_lp": "<= 0.5", "milp_1e-3_mean_over_latency_mean": ">= 25",
                     "milp_1e-4_max_over_latency_max": ">= 100"},
     }
