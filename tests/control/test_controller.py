@@ -29,7 +29,7 @@ def test_first_feasible_member_wins(tiny, plant_state):
     assert [a.source for a in res.attempts] == ["network:0", "network:1"]
     assert res.attempts[0].status == "infeasible" and res.attempts[1].status == "optimal"
     assert res.model_version == "test-fixed"
-    assert set(res.timings) == {"reduce", "infer", "solve"}
+    assert set(res.timings) == {"validate", "assemble", "reduce", "infer", "solve"}
     cold = solve_lp(tiny, plant_state, keep_order(tiny, HORIZON, 2))
     assert res.objective == pytest.approx(cold.objective, rel=1e-7)
 
@@ -141,3 +141,28 @@ def test_warm_up_keeps_its_basis_but_not_its_plan(tiny, plant_state):
     ctl.decide(plant_state)
     now = ctl.streams.get(DEFAULT_STREAM, HORIZON)
     assert now.previous[0] == plant_state.s0 and now.basis is not warm.basis
+
+
+def test_a_staged_predictor_is_timed_by_stage(tiny, plant_state):
+    """The reduction and the networks are timed apart; a predictor without stages has reduce = 0.
+
+    The clock is a counter (one tick per reading), so the stage of the reduction is exactly one tick."""
+    calls = []
+    ticks = itertools.count()
+
+    class Staged(FixedPredictor):
+        def reduce(self, state):
+            calls.append("reduce")
+            return np.zeros(3)
+
+        def infer(self, x):
+            calls.append("infer")
+            return list(self.candidates)
+
+        def predict(self, state):  # not used when the stages exist
+            raise AssertionError("predict called")
+
+    res = Controller(tiny, Staged(tiny, [2]), clock=lambda: float(next(ticks))).decide(plant_state)
+    assert calls == ["reduce", "infer"] and res.source == "network:0" and res.timings["reduce"] == 1.0
+    plain = Controller(tiny, FixedPredictor(tiny, [2])).decide(plant_state)
+    assert plain.timings["reduce"] == 0.0 and plain.source == "network:0"
