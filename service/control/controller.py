@@ -27,8 +27,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from service.control.fallback import initial_plan, shifted_plan
-from service.control.predictor import Predictor, StagedPredictor
 from service.control.polish import MIN_POLISH_S, BoundSource, Polish, PolishOutcome, Quality, polish, relaxation_bound
+from service.control.predictor import Predictor, StagedPredictor
 from service.control.streams import DEFAULT_STREAM, StreamCache
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
@@ -240,7 +240,7 @@ class Controller:
         except ValueError:  # a prediction of the wrong shape cannot seed the search
             res = HighsModel(session.problem, cfg.highs_threads).solve_milp(left)
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
-        if res.status.feasible:
+        if res.status.feasible and res.objective is not None:
             return finish(ControlStatus.OK, MILP, res, tried, quality=Quality(res.objective, None, None).tightened(
                 res.bound, BoundSource.MILP), polished=Polish(PolishOutcome.SKIPPED, reason="the answer is the MILP's"))
         if res.status == SolveStatus.INFEASIBLE:
@@ -304,7 +304,7 @@ class Controller:
                                 0 if found is None else found.iterations, None if found is None else found.objective))
         if found is not None:
             quality = quality.tightened(found.bound, BoundSource.MILP)
-        if done.outcome != PolishOutcome.IMPROVED:
+        if done.outcome != PolishOutcome.IMPROVED or found is None or found.objective is None:
             return res, source, quality, done
         # The bound is the state's, not the plan's: it carries over to the cheaper schedule (capped at its objective).
         bound = None if quality.bound is None else min(quality.bound, found.objective)

@@ -127,11 +127,11 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
         return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=(
             f"HiGHS was still running {guard_s:g} s after its {time_limit:.3g} s limit: cancelled, the plan stands"))
     if "exc" in box:
-        exc = box["exc"]
-        return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(exc).__name__}: {exc}"[:200])
-    res = box["res"]
+        err = box["exc"]
+        return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(err).__name__}: {err}"[:200])
+    res: MpcResult = box["res"]
     spent = clock() - t0
-    if not res.status.feasible or res.objective is None:  # its bound (if any) still counts
+    if not res.status.feasible or res.objective is None or plan.objective is None:  # its bound still counts
         return res, Polish(PolishOutcome.FAILED, spent, status=res.status.value,
                             reason=f"the MILP ended {res.status.value} without a schedule")
     gain = plan.objective - res.objective

@@ -5,6 +5,7 @@ import json
 from service.control.controller import ControlConfig
 from service.control.predictor import EmptyEnsemble
 from service.control.registry import ModelRegistry, ModelState, load_predictor
+from service.control.streams import DEFAULT_STREAM
 from tests.control.control_support import FixedPredictor
 
 
@@ -17,7 +18,8 @@ def test_load_warms_and_serves(tiny, plant_state, tmp_path):
     assert reg.state == ModelState.READY and reg.ready and reg.error is None
     assert seen == [ModelState.LOADING]  # on_loaded runs before warming
     assert reg.predictor.version == "test-fixed" and reg.current.controller.ensemble is reg.predictor
-    assert reg.current.controller._previous == {}  # the warm-up is not a previous answer
+    warm = reg.current.controller.streams.get(DEFAULT_STREAM, plant_state.horizon)
+    assert warm.previous is None and warm.basis is not None  # the warm-up is not a previous answer
     reg.close()
 
 
