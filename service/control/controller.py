@@ -121,8 +121,12 @@ class Controller:
         for model in running:
             model.cancel()
 
-    def close(self) -> None:
+    def close(self, wait_s: float = 10.0) -> None:
+        """Cancel the polishes in flight and give them ``wait_s`` to wind down (HiGHS must not outlive the process)."""
         self.cancel()
+        end = time.monotonic() + wait_s
+        while self._polishing and time.monotonic() < end:
+            time.sleep(0.01)
         if self._pool is not None:
             self._pool.shutdown(wait=True)
 

@@ -93,8 +93,9 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
 
     HiGHS keeps to ``time_limit`` at its own checkpoints, which can be far apart (a long presolve, a sub-MIP
     heuristic, or a loaded machine: up to 2 s past a 5 s limit were seen). So the solve runs in its own thread and
-    the caller waits at most ``time_limit + guard_s``: then it cancels the solve and answers with ``plan`` at once,
-    while the cancelled solve winds down in the background (its result is dropped). ``running`` (a set under
+    the caller waits ``time_limit + guard_s``, then cancels the solve and waits one more ``guard_s`` for HiGHS to
+    hand back its incumbent; after that it answers with ``plan`` at once, while the cancelled solve winds down in
+    the background (its result is dropped). ``running`` (a set under
     ``lock``) holds the model until its solve has ended, so that the owner can cancel it, e.g. at shutdown.
     Never raises: a failure is an outcome.
     """
@@ -123,9 +124,11 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
             running.add(model)
     threading.Thread(target=solve, name="polish", daemon=True).start()
     if not ended.wait(time_limit + guard_s):
-        model.cancel()
-        return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=(
-            f"HiGHS was still running {guard_s:g} s after its {time_limit:.3g} s limit: cancelled, the plan stands"))
+        model.cancel()  # HiGHS stops at its next checkpoint and returns its incumbent: wait one more guard for it
+        if not ended.wait(guard_s):
+            return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=(
+                f"HiGHS was still running {2 * guard_s:g} s after its {time_limit:.3g} s limit: cancelled, "
+                "the plan stands"))
     if "exc" in box:
         err = box["exc"]
         return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(err).__name__}: {err}"[:200])

@@ -101,7 +101,7 @@ def test_a_polish_that_raises_keeps_the_learned_answer(tiny, plant_state, monkey
 
 
 def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, monkeypatch):
-    """A solve that ignores its time limit is stopped by the guard, and the learned plan is answered."""
+    """A solve that ignores its time limit is cancelled by the guard; what it hands back (here nothing) is used."""
     cancelled = threading.Event()
 
     def stuck(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
@@ -114,7 +114,7 @@ def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, mo
     ctl = Controller(tiny, ens, ControlConfig(budget_s=0.3, polish_s=5.0, polish_mip_gap=1e-9, polish_guard_s=0.05))
     res = ctl.decide(plant_state)
     assert cancelled.is_set() and res.source == "network:0" and res.polish.outcome == PolishOutcome.FAILED
-    assert res.polish.status == "cancelled" and "limit" in res.polish.reason
+    assert res.polish.status == "time_limit_no_solution"  # it answered within the grace after the cancel
     for _ in range(500):  # the cancelled solve winds down in its thread, then leaves the running set
         if not ctl._polishing:
             break
@@ -136,6 +136,7 @@ def test_an_answer_does_not_wait_for_a_solve_that_ignores_the_cancel(tiny, plant
     try:
         res = ctl.decide(plant_state)
         assert not release.is_set() and res.source == "network:0" and res.polish.status == "cancelled"
+        assert "limit" in res.polish.reason
         assert len(ctl._polishing) == 1  # still running in the background, reachable by cancel()
     finally:
         release.set()
