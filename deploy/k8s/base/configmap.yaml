@@ -11,6 +11,9 @@ data:
   RESCHED_HORIZON: "40"
   RESCHED_BUDGET_S: "10"
   RESCHED_MILP_FALLBACK_S: "5"
+  # The MILP polish after a learned plan (docs/service.md): its thread runs while the control call waits, so it
+  # keeps to one core per control call. 0 turns it off (answers still carry the LP-relaxation certificate).
+  RESCHED_POLISH_S: "5"
   RESCHED_MAX_CONCURRENCY: "2"
   RESCHED_TOP_K: "1"
   # One thread per native library and per control call: with RESCHED_MAX_CONCURRENCY = 2 the pod needs
