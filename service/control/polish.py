@@ -18,7 +18,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 from service.mpc.highs import HighsModel
@@ -103,6 +103,7 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
     try:
         model = HighsModel(problem, threads)
         model.interruptible()
+        model.track_incumbents()
     except Exception as exc:  # noqa: BLE001 - the learned plan stands whatever the polish does
         return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(exc).__name__}: {exc}"[:200])
     box: dict = {}
@@ -126,9 +127,13 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
     if not ended.wait(time_limit + guard_s):
         model.cancel()  # HiGHS stops at its next checkpoint and returns its incumbent: wait one more guard for it
         if not ended.wait(guard_s):
-            return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=(
-                f"HiGHS was still running {2 * guard_s:g} s after its {time_limit:.3g} s limit: cancelled, "
-                "the plan stands"))
+            late = f"HiGHS was still running {2 * guard_s:g} s after its {time_limit:.3g} s limit: cancelled"
+            best = _incumbent(model)  # the best schedule it found before (kept by its callback)
+            if best is not None and plan.objective is not None and best.objective is not None:
+                done = _judge(plan, best, clock() - t0, "cancelled")
+                if done.outcome == PolishOutcome.IMPROVED:
+                    return best, replace(done, reason=late + "; its best schedule so far is answered")
+            return None, Polish(PolishOutcome.FAILED, clock() - t0, status="cancelled", reason=late + ", the plan stands")
     if "exc" in box:
         err = box["exc"]
         return None, Polish(PolishOutcome.FAILED, clock() - t0, reason=f"{type(err).__name__}: {err}"[:200])
@@ -137,9 +142,21 @@ def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: fl
     if not res.status.feasible or res.objective is None or plan.objective is None:  # its bound still counts
         return res, Polish(PolishOutcome.FAILED, spent, status=res.status.value,
                             reason=f"the MILP ended {res.status.value} without a schedule")
+    return res, _judge(plan, res, spent, res.status.value)
+
+
+def _judge(plan: MpcResult, res: MpcResult, spent: float, status: str) -> Polish:
+    """Improved or unchanged. HiGHS may return the start itself (the same objective up to round-off): only a real
+    decrease replaces the plan."""
+    assert plan.objective is not None and res.objective is not None
     gain = plan.objective - res.objective
-    # HiGHS may return the start itself (same objective up to round-off): only a real decrease replaces the plan.
     if gain > 1e-9 * max(abs(plan.objective), 1.0):
-        return res, Polish(PolishOutcome.IMPROVED, spent, gain, gain / max(abs(plan.objective), 1e-9) * 100,
-                           res.status.value)
-    return res, Polish(PolishOutcome.UNCHANGED, spent, 0.0, 0.0, res.status.value)
+        return Polish(PolishOutcome.IMPROVED, spent, gain, gain / max(abs(plan.objective), 1e-9) * 100, status)
+    return Polish(PolishOutcome.UNCHANGED, spent, 0.0, 0.0, status)
+
+
+def _incumbent(model: HighsModel) -> MpcResult | None:
+    try:
+        return model.incumbent_result()
+    except Exception:  # noqa: BLE001 - no incumbent: the plan stands
+        return None

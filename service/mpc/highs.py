@@ -124,6 +124,27 @@ class HighsModel:
             return None
         return float(h.getInfo().objective_function_value)
 
+    def track_incumbents(self) -> None:
+        """Keep each improving MILP solution as HiGHS finds it (its callback gives it in the original column space),
+        so that a solve that has to be abandoned still yields its best schedule (:meth:`incumbent_result`)."""
+        self.incumbent: tuple[float, np.ndarray, float | None] | None = None
+
+        def keep(event) -> None:
+            out = event.data_out
+            self.incumbent = (float(out.objective_function_value), np.array(out.mip_solution, dtype=float),
+                              _finite(float(out.mip_dual_bound)))
+
+        self.highs.cbMipImprovingSolution.subscribe(keep)
+
+    def incumbent_result(self) -> MpcResult | None:
+        """The best solution the running (or abandoned) solve has found so far, as a ``time_limit`` result."""
+        found = getattr(self, "incumbent", None)
+        if found is None:
+            return None
+        objective, x, bound = found
+        lines, integers = schedule(self.problem, x)
+        return MpcResult(SolveStatus.TIME_LIMIT, objective, integers, lines, 0.0, 0, primal=x, bound=bound)
+
     def interruptible(self) -> None:
         """Let :meth:`cancel` stop the next solve (through HiGHS' user-interrupt callback; costs a little speed)."""
         self.highs.HandleUserInterrupt = True
@@ -176,5 +197,8 @@ class HighsModel:
 
 def _dual_bound(info) -> float | None:
     """HiGHS' proven lower bound of a MILP solve; None when the search proved nothing (it reports +-inf then)."""
-    b = float(info.mip_dual_bound)
-    return b if np.isfinite(b) else None
+    return _finite(float(info.mip_dual_bound))
+
+
+def _finite(x: float) -> float | None:
+    return x if np.isfinite(x) else None

@@ -168,3 +168,29 @@ def test_without_certificate_or_polish_the_answer_has_no_bound(tiny, plant_state
     res = Controller(tiny, FixedPredictor(tiny, [2]), ControlConfig(certify=False, polish_s=0.0)).decide(plant_state)
     assert res.status == ControlStatus.OK and res.quality.bound is None and res.quality.certified_gap_pct is None
     assert [a.source for a in res.attempts] == ["network:0"]  # no relaxation solve: today's latency
+
+
+def test_an_abandoned_solve_still_answers_its_best_schedule(tiny, plant_state, monkeypatch):
+    """The improving-solution callback keeps HiGHS' incumbent: a solve given up by the guard still improves."""
+    from service.mpc.solve import solve_milp
+
+    best = solve_milp(tiny, plant_state, mip_rel_gap=0.0)
+    release = threading.Event()
+
+    def deaf_after_finding(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
+        self.incumbent = (best.objective, best.primal, best.bound)  # as the callback would have kept it
+        release.wait(30)
+        return MpcResult(SolveStatus.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
+
+    monkeypatch.setattr(HighsModel, "solve_milp", deaf_after_finding)
+    ens = FixedPredictor(tiny, [3])
+    learned = solve_lp(tiny, plant_state, ens.candidates[0])
+    assert best.objective < learned.objective
+    ctl = Controller(tiny, ens, ControlConfig(budget_s=0.3, polish_s=5.0, polish_mip_gap=1e-9, polish_guard_s=0.05))
+    try:
+        res = ctl.decide(plant_state)
+    finally:
+        release.set()
+    assert res.source == "network:0+polish" and res.polish.status == "cancelled" and "best" in res.polish.reason
+    assert res.objective == pytest.approx(best.objective, rel=1e-9) and res.result.lines is not None
+    assert res.quality.bound <= res.objective
