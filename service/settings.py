@@ -47,6 +47,10 @@ class Settings(BaseSettings):
     polish_mip_gap: float = Field(1e-3, gt=0, lt=1, description="the polish stops once it proves this relative gap")
     streams: int = Field(64, ge=1, le=100_000, description="dispatch streams whose warm starts (basis, previous plan) "
                                                            "are kept in memory, least recently used dropped first")
+    state_tolerance_s: float = Field(1.0, ge=0, le=600, description="slack of the state's times against the operating "
+                                     "rules (dwell, running band, upstream arrival, window) (s)")
+    state_tolerance_pax: float = Field(1.0, ge=0, le=10_000, description="slack of the state's passenger counts "
+                                       "against capacity x units and the upstream boarding (passengers)")
 
     # --- the API
     api_key: SecretStr | None = Field(None, description="when set, POST requires it in X-API-Key or Authorization: Bearer")

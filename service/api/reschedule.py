@@ -86,7 +86,7 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime) -> tuple[
         raise invalid_state(req, exc) from exc
     timings = {"convert": t_convert} | cr.timings
     schedule_id = uuid.uuid4().hex
-    day = req.service_day or received_at.date()
+    day = req.service_day or sv.network.clock.service_day(received_at)
     response = response_body(sv.network, state, cr, schedule_id, req.request_id, day, sv.ensemble_size,
                              timings | {"persist": None, "total": None})
     t_p = time.perf_counter()

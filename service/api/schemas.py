@@ -9,7 +9,7 @@ origin (``GET /network``: ``timetable.time_origin``), passengers in passengers, 
 from __future__ import annotations
 
 from datetime import date
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -26,6 +26,11 @@ STREAM_PATTERN = r"^[A-Za-z0-9._:\-]+$"
 STREAM_MAX = 64
 
 
+# Strict types: a number sent as a string ("35") or a boolean sent for a number is refused (422), not coerced.
+# Integers are accepted for floats. Dates come as JSON strings, so service_day alone is parsed laxly.
+STRICT = ConfigDict(extra="forbid", strict=True)
+
+
 # One value per history service (h = 0, 1). Aliases, not a function: a type checker reads them.
 TimePair = Annotated[list[Time], Field(min_length=2, max_length=2)]
 DurationPair = Annotated[list[Duration], Field(min_length=2, max_length=2)]
@@ -36,7 +41,7 @@ UnitsPair = Annotated[list[Units], Field(min_length=2, max_length=2)]
 class LineStateIn(BaseModel):
     """One line at the window start: the two history services at every platform, waiting passengers, forecast."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     line: str = Field(description="line code as in GET /network (e.g. LC, L13, L8)", max_length=32)
     departure: list[TimePair] = Field(
@@ -56,8 +61,10 @@ class LineStateIn(BaseModel):
         description="passengers waiting at the scheduled departure of local service 0 (pax); axes [P]")
     planned_arrival: list[TimePair] = Field(
         description="planned arrivals of local services N and N+1 (s), the terminal coupling; axes [P, 2]; increasing")
-    depot: int = Field(ge=0, le=10_000,
-                       description="units available to the window: in the depot or due back from window runs (units)")
+    depot: int = Field(ge=-10_000, le=10_000,
+                       description="units available to the window: in the depot or due back from window runs "
+                                   "(units); may be negative by up to the units of the history runs at the last "
+                                   "platform, which the model counts as back")
     rates: list[list[Rate]] | None = Field(
         None, description="forecast passenger arrival rates (pax/s) before local services k = 0..N; axes [P, N+1]; "
                           "absent: the expected rates of the case's built-in demand profile")
@@ -66,7 +73,7 @@ class LineStateIn(BaseModel):
 class RescheduleRequest(BaseModel):
     """The network state at one control step (every line) and optional idempotency key and service day."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = STRICT
 
     request_id: str | None = Field(
         None, min_length=1, max_length=128, pattern=r"^[A-Za-z0-9._:\-]+$",
@@ -75,8 +82,10 @@ class RescheduleRequest(BaseModel):
     s0: int = Field(ge=0, le=100_000, description="global service index of local service 0 at platform 0 of every line")
     horizon: int | None = Field(None, description="N, services per platform in the window; must equal the server's "
                                                   "(GET /network: horizon); absent: the server's")
-    service_day: date | None = Field(None, description="date of the service day for the ISO times in the answer; "
-                                                       "absent: the UTC date the request is received")
+    service_day: Annotated[date | None, Field(strict=False)] = Field(
+        None, description="the service day (YYYY-MM-DD) of the ISO times in the answer; absent: the service day in "
+                          "the case's time zone when the request is received (a day starts at time_origin local "
+                          "time, so 02:00 belongs to the previous day)")
     stream: str | None = Field(
         None, min_length=1, max_length=STREAM_MAX, pattern=STREAM_PATTERN,
         description="dispatch stream this state belongs to: each stream keeps its own warm start (LP basis and "
@@ -86,9 +95,21 @@ class RescheduleRequest(BaseModel):
 
 
 # ------------------------------------------------------------------------------------------------ responses
+# Answers are rendered by orjson from plain dicts (speed); these models are their contract: the OpenAPI document
+# shows them and the tests validate every answer against them (``extra="forbid"`` catches an undocumented key).
 
 
-class AttemptOut(BaseModel):
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+Iso = Annotated[str, Field(description="ISO 8601 local time of the case's zone with UTC offset, to the second",
+                           examples=["2026-12-16T06:36:00+08:00"])]
+TripId = Annotated[str, Field(description="trip id: line code and global service number, e.g. LC-0123; the same "
+                                          "physical run on every platform and in every answer", examples=["LC-0037"])]
+
+
+class AttemptOut(_Out):
     source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
@@ -96,7 +117,7 @@ class AttemptOut(BaseModel):
     objective: float | None = Field(description="objective of a feasible attempt (linear cost index)")
 
 
-class PolishOut(BaseModel):
+class PolishOut(_Out):
     outcome: str = Field(description="improved (the MILP found a cheaper schedule: it is the answer), unchanged, "
                                      "failed (the MILP raised or found nothing: the plan stands) or skipped")
     time_s: float = Field(description="wall time of the polish (s)")
@@ -105,7 +126,7 @@ class PolishOut(BaseModel):
     reason: str | None = Field(description="why it was skipped or failed")
 
 
-class Provenance(BaseModel):
+class Provenance(_Out):
     source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>, with +polish when the MILP "
                                            "polish improved it; null without a schedule")
     rank: int | None = Field(description="rank of the winning ensemble member, null for a fallback")
@@ -116,7 +137,7 @@ class Provenance(BaseModel):
     polish: PolishOut | None = Field(None, description="what the MILP polish did; null without a schedule")
 
 
-class Quality(BaseModel):
+class Quality(_Out):
     """How far the schedule is proven to be from the optimum of this state's MILP at most."""
 
     objective: float = Field(description="linear cost index of the schedule (the MPC objective)")
@@ -128,7 +149,7 @@ class Quality(BaseModel):
                                                  "lp_relaxation (the optimum of the MILP's LP relaxation)")
 
 
-class Timings(BaseModel):
+class Timings(_Out):
     convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
     # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
     validate_s: float = Field(alias="validate", description="the validator on the state (s)")
@@ -140,50 +161,61 @@ class Timings(BaseModel):
     total: float | None = Field(None, description="whole request in the server (s); null in a stored copy")
 
 
-class LineDecision(BaseModel):
+class LineDecision(_Out):
     line: str
-    departure: list[float] = Field(description="departure of the new service to apply now (s); axes [P]")
-    departure_iso: list[str] = Field(description="the same as local ISO 8601 times of the service day; axes [P]")
+    trip: list[TripId] = Field(description="the trip leaving each platform now (local service 2); axes [P]")
+    departure: list[float] = Field(description="departure of that trip from platform p (s from the time origin, "
+                                               "rounded to 1e-8 s); axes [P]")
+    departure_iso: list[Iso] = Field(description="the same as local ISO 8601 times with UTC offset; axes [P]")
     arrival: list[float] = Field(description="arrival (s); axes [P]")
     running: list[float] = Field(description="running time to p+1 (s); axes [P]")
-    units: int = Field(description="composition of the new service leaving platform 0 (units)")
+    units: int = Field(description="composition of the new trip leaving platform 0 (units)")
+    trip_units: list[int] = Field(description="composition of the trip leaving each platform (units); axes [P]")
 
 
-class LineScheduleOut(BaseModel):
+class LineScheduleOut(_Out):
     line: str
     first_service: list[int] = Field(description="global service index of local service 0 per platform; axes [P]")
-    departure: list[list[float]] = Field(description="rescheduled departures (s); axes [P, N]")
+    trip: list[list[TripId]] = Field(description="trip id of the run serving (p, k); axes [P, N]")
+    departure: list[list[float]] = Field(description="rescheduled departures (s, rounded to 1e-8 s); axes [P, N]")
     arrival: list[list[float]] = Field(description="rescheduled arrivals (s); axes [P, N]")
-    departure_iso: list[list[str]] = Field(description="departures as local ISO times; axes [P, N]")
-    arrival_iso: list[list[str]] = Field(description="arrivals as local ISO times; axes [P, N]")
+    departure_iso: list[list[Iso]] = Field(description="departures as local ISO times with offset; axes [P, N]")
+    arrival_iso: list[list[Iso]] = Field(description="arrivals as local ISO times with offset; axes [P, N]")
     units: list[list[int]] = Field(description="composition of the run serving (p, k) (units); axes [P, N]")
-    free_units: list[int] = Field(description="origin composition of the free services k = 2..N-1 (units); axes [N-2]")
-    order: list[list[int]] = Field(description="train-order bits of the depot-return candidates (earliest run "
-                                               "first) of the free services; axes [N-2, C]")
+    free_units: list[int] | None = Field(None, description="internals=true only: origin composition of the free "
+                                                           "services k = 2..N-1 (units); axes [N-2]")
+    order: list[list[int]] | None = Field(None, description="internals=true only: train-order bits of the "
+                                                            "depot-return candidates (earliest run first) of the "
+                                                            "free services; axes [N-2, C]")
 
 
-class DecisionOut(BaseModel):
+class DecisionOut(_Out):
     """What to apply now (local service 2 on every platform); the core's value is ``mpc.state.Decision``."""
 
     lines: list[LineDecision]
 
 
-class ScheduleOut(BaseModel):
+class ScheduleOut(_Out):
     lines: list[LineScheduleOut]
 
 
-class RescheduleResponse(BaseModel):
+class RescheduleDecisionResponse(_Out):
+    """``view=decision``: what to apply now, the provenance and the ids (no ``schedule``)."""
+
     api_version: str
+    view: Literal["decision", "full"] = Field(description="the view of this answer (query parameter view)")
     schedule_id: str
     request_id: str | None
-    status: str = Field(description="ok (a schedule), infeasible (no schedule satisfies the constraints) or "
-                                    "budget_exhausted (none found within the time budget)")
+    status: Literal["ok", "infeasible", "budget_exhausted"] = Field(
+        description="ok (a schedule), infeasible (no schedule satisfies the constraints) or budget_exhausted "
+                    "(none found within the time budget)")
     reason: str | None = Field(description="why there is no schedule; null when status is ok")
     s0: int
     horizon: int
     state_time: float = Field(description="latest history departure of the state (s from the time origin)")
-    state_time_iso: str
-    service_day: date
+    state_time_iso: Iso
+    service_day: date = Field(description="the service day of the ISO times (starts at time_origin local time)")
+    time_zone: str = Field(description="IANA zone of the ISO times (GET /network: timetable.time_zone)")
     objective: float | None = Field(description="linear cost index of the schedule (the MPC objective)")
     model_version: str
     stream: str = Field("default", description="the dispatch stream the state was answered in")
@@ -191,5 +223,118 @@ class RescheduleResponse(BaseModel):
     provenance: Provenance
     timings: Timings
     decision: DecisionOut | None = Field(description="local service 2 on every platform: what to apply now")
-    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
     replayed: bool = Field(False, description="true when this is the stored answer of an earlier request")
+
+
+class RescheduleResponse(RescheduleDecisionResponse):
+    """``view=full`` (default): the decision and the whole rescheduled window."""
+
+    schedule: ScheduleOut | None = Field(description="the whole rescheduled window")
+
+
+class FieldError(_Out):
+    field: str = Field(description="where, e.g. lines[0] (LC).boarded[3][1]")
+    message: str
+    line: str | None = Field(None, description="line code, when the error is in one line")
+    line_index: int | None = Field(None, description="position of the line in the request's lines")
+    name: str | None = Field(None, description="the field's name inside the line")
+    index: list[int] | None = Field(None, description="array index inside the field")
+
+
+class Problem(_Out):
+    """A problem document (RFC 9457, application/problem+json)."""
+
+    type: str = Field(description="stable URI reference of the problem type; GET it for a description",
+                      examples=["/problems/invalid-state"])
+    title: str
+    status: int
+    detail: str
+    instance: str | None = Field(None, description="the path of the request")
+    api_version: str
+    errors: list[FieldError] | None = Field(None, description="one entry per bad field (validation problems)")
+
+
+class ProblemType(_Out):
+    """What ``GET /problems/{slug}`` answers: the meaning of a problem type."""
+
+    type: str
+    title: str
+    status: int
+    description: str
+    counted_as: str | None = Field(description="outcome label of resched_requests_total for POST /reschedule")
+
+
+# ------------------------------------------------------------------------------------------------ reference
+
+
+class StationOut(_Out):
+    code: str
+    name: str
+
+
+class TransferOut(_Out):
+    line: str
+    platform: int
+    from_line: str
+    from_platform: int
+
+
+class LineOut(_Out):
+    code: str
+    name: str
+    stations: list[StationOut]
+    platforms: int = Field(description="P, directional platforms (outbound from the depot terminal, then inbound)")
+    platform_labels: list[str] = Field(description="station code and direction (> outbound, < inbound); axes [P]")
+    has_demand: list[bool] = Field(description="false on the two arrival-only terminal platforms; axes [P]")
+    depot_station: str
+    return_lag: list[int] = Field(description="free depot-return candidates (runs j - lag), descending")
+    shapes: dict[str, list[int]] = Field(description="the shape of every array a client sends for this line")
+
+
+class TimetableOut(_Out):
+    interval_s: float
+    first_departure_s: float
+    planned_dwell_s: float
+    services: int = Field(description="services per platform in a day: s0 must be below services - N")
+    time_origin: str = Field(description="HH:MM local clock time of t = 0; a service day starts then")
+    time_zone: str = Field(description="IANA time zone of the local clock", examples=["Asia/Shanghai"])
+
+
+class NetworkOut(_Out):
+    api_version: str
+    name: str
+    digest: str = Field(description="sha256 of the case data the models were made for")
+    horizon: int
+    history: int
+    time_origin: str = Field(description="HH:MM local clock time of t = 0 (also in timetable)")
+    time_zone: str = Field(description="IANA time zone of every ISO time (also in timetable)")
+    lines: list[LineOut]
+    timetable: TimetableOut
+    units_range: list[int]
+    baseline_units: int
+    transfers: list[TransferOut]
+
+
+class ModelsOut(_Out):
+    api_version: str
+    state: Literal["loading", "warming", "ready", "failed"]
+    error: str | None
+    version: str
+    size: int
+    empty: bool
+    reason: str | None
+    models_dir: str
+    manifest: dict = Field(description="the ensemble's manifest.json ({} for the empty ensemble)")
+
+
+class Health(_Out):
+    api_version: str
+    status: Literal["alive"]
+
+
+class Readiness(_Out):
+    api_version: str
+    ready: bool
+    models: str
+    database: bool
+    error: str | None

@@ -35,7 +35,7 @@ from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
 from service.mpc.solve import LpSession, assemble
 from service.mpc.state import Decision, Integers, MpcState
-from service.mpc.validation import check_state
+from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
@@ -67,6 +67,7 @@ class ControlConfig:
     polish_mip_gap: float = 1e-3  # the polish stops once it proves this relative gap
     polish_guard_s: float = 0.25  # a polish still running this long past its time limit is cancelled
     streams: int = 64  # dispatch streams whose warm starts are kept (LRU)
+    tolerances: Tolerances = Tolerances()  # slack of the state validator's rules (RESCHED_STATE_TOLERANCE_*)
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ class Controller:
         clock, cfg = self.clock, self.config
         t0 = clock()
         deadline = t0 + (cfg.budget_s if budget_s is None else budget_s)
-        check_state(self.network, state)  # the one validation of this state: StateError on misuse
+        check_state(self.network, state, cfg.tolerances)  # the one validation of this state: StateError on misuse
         t_valid = clock()
         problem, _ = assemble(self.network, state)
         session = LpSession.assembled(problem, cfg.highs_threads)

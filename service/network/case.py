@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from service.errors import CaseError
+from service.network.clock import Clock, zone
 
 
 @dataclass(frozen=True)
@@ -44,8 +45,9 @@ class Timetable:
     first_departure: float
     planned_dwell: float
     services: int
-    time_origin: str  # "HH:MM" of t = 0
+    time_origin: str  # "HH:MM" local clock time of t = 0; a service day starts then
     origin_s: int  # the same clock origin as data: seconds after midnight of t = 0
+    time_zone: str = "UTC"  # IANA zone of the local clock (service.network.clock)
 
 
 @dataclass(frozen=True)
@@ -153,6 +155,11 @@ class Network:
     def window_start(self, line: int, s0: int) -> np.ndarray:
         """Global index ``s_p`` of local service 0 at every platform when platform 0's window starts at ``s0``."""
         return s0 - self.lines[line].window_shift
+
+    @cached_property
+    def clock(self) -> Clock:
+        """Seconds from the time origin as local clock times of the case's zone, and service days."""
+        return Clock(zone(self.timetable.time_zone), self.timetable.origin_s)
 
     @cached_property
     def platforms_total(self) -> int:

@@ -13,8 +13,9 @@ from tests.api.api_support import HORIZON, make_client, plant_body, wait_ready
 from tests.control.control_support import FixedPredictor
 
 
-def post(client, body, **headers):
-    return client.post("/reschedule", content=json.dumps(body), headers={"content-type": "application/json"} | headers)
+def post(client, body, params=None, **headers):
+    return client.post("/reschedule", params=params, content=json.dumps(body),
+                       headers={"content-type": "application/json"} | headers)
 
 
 def test_quality_and_stream_are_in_the_openapi_schema(client):
@@ -87,7 +88,8 @@ def test_each_stream_restores_its_own_previous_plan(tmp_path, database_url, tiny
     with make_client(tmp_path, database_url, predictor=ByS0(tiny, units), polish_s=0.0) as c:
         wait_ready(c)
         for stream, plant in plants.items():
-            first[stream] = post(c, state_to_body(tiny, plant.state(HORIZON)) | {"stream": stream}).json()
+            first[stream] = post(c, state_to_body(tiny, plant.state(HORIZON)) | {"stream": stream},
+                                 {"internals": "true"}).json()
     expected = {}
     for stream, plant in plants.items():
         plant.apply(decision_from_body(tiny, first[stream]))
@@ -96,7 +98,8 @@ def test_each_stream_restores_its_own_previous_plan(tmp_path, database_url, tiny
     with make_client(tmp_path, database_url) as c:  # no ensemble now: straight to the fallback ladder
         wait_ready(c)
         for stream in ("b", "a"):
-            second = post(c, state_to_body(tiny, plants[stream].state(HORIZON)) | {"stream": stream}).json()
+            second = post(c, state_to_body(tiny, plants[stream].state(HORIZON)) | {"stream": stream},
+                          {"internals": "true"}).json()
             assert second["provenance"]["source"] == "fallback:shift" and second["stream"] == stream
             assert same_plan(integers_from_body(tiny, second), expected[stream])
 

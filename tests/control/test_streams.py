@@ -1,7 +1,5 @@
 """Warm starts per dispatch stream: separate bases and plans, LRU eviction, restore per stream."""
 
-import dataclasses
-
 import pytest
 
 from service.control.controller import Controller, ControlConfig
@@ -43,7 +41,7 @@ def test_interleaved_streams_keep_separate_bases_and_plans(tiny):
     assert wa.previous[0] == a.s0 and wb.previous[0] == b.s0
     assert ctl.streams.get(DEFAULT_STREAM, HORIZON).previous is None
     # a third stream evicts the least recently used ("a": "b" was used after it)
-    ctl.decide(dataclasses.replace(a, s0=a.s0), stream="c")
+    ctl.decide(a, stream="c")
     assert ("a", HORIZON) not in ctl.streams.streams() and len(ctl.streams) == 2
 
 
@@ -55,10 +53,13 @@ def test_the_shifted_plan_comes_from_the_same_stream(tiny, monkeypatch):
     real = c.shifted_plan
     monkeypatch.setattr(c, "shifted_plan", lambda net, ints, h: used.append(ints) or real(net, ints, h))
     ctl = Controller(tiny, FixedPredictor(tiny, [2]))
-    a, b = plant_for(tiny, 1).state(HORIZON), plant_for(tiny, 2).state(HORIZON)
-    ctl.decide(a, stream="a")
-    ctl.decide(b, stream="b")
+    pa, pb = plant_for(tiny, 1), plant_for(tiny, 2)
+    ra = ctl.decide(pa.state(HORIZON), stream="a")
+    rb = ctl.decide(pb.state(HORIZON), stream="b")
+    pa.apply(ra.decision())
+    pb.apply(rb.decision())
+    ctl.decide(pa.state(HORIZON), stream="a")  # a is answered last
     plan_b = ctl.streams.get("b", HORIZON).previous[1]
     ctl.ensemble.candidates = [keep_order(tiny, HORIZON, 4)]  # infeasible: the ladder runs
-    ctl.decide(dataclasses.replace(b, s0=b.s0 + 1), stream="b")
+    ctl.decide(pb.state(HORIZON), stream="b")
     assert used and used[-1] is plan_b
