@@ -198,7 +198,9 @@ class Controller:
                 bound = relaxation_bound(model, deadline - clock())
                 attempts.append(Attempt(RELAXATION, "optimal" if bound is not None else "none", clock() - t, 0, bound))
                 quality = quality.tightened(bound, BoundSource.LP_RELAXATION)
-            if cfg.polish_s > 0 and source.startswith("network:"):
+            if cfg.polish_s > 0 and not record:  # the warm-up wants the LP's basis, not seconds of MILP
+                polished = Polish(PolishOutcome.SKIPPED, reason="warm-up")
+            elif cfg.polish_s > 0 and source.startswith("network:"):
                 res, source, quality, polished = self._polish(session, res, source, quality, deadline, attempts)
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
                 polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")

@@ -194,3 +194,9 @@ def test_an_abandoned_solve_still_answers_its_best_schedule(tiny, plant_state, m
     assert res.source == "network:0+polish" and res.polish.status == "cancelled" and "best" in res.polish.reason
     assert res.objective == pytest.approx(best.objective, rel=1e-9) and res.result.lines is not None
     assert res.quality.bound <= res.objective
+
+
+def test_the_warm_up_is_not_polished(tiny, plant_state):
+    ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(polish_s=5.0, polish_mip_gap=1e-9))
+    res = ctl.decide(plant_state, record=False)
+    assert res.source == "network:0" and res.polish.reason == "warm-up" and res.quality.bound is not None
