@@ -150,6 +150,7 @@ class Quality(_Out):
 
 
 class Timings(_Out):
+    queue: float | None = Field(None, description="wait in the admission queue for a solver worker (s)")
     convert: float = Field(description="request-id lookup and the request body to the domain state (s)")
     # "validate" would shadow BaseModel.validate: the attribute has another name, the JSON key is the stage's.
     validate_s: float = Field(alias="validate", description="the validator on the state (s)")
@@ -315,6 +316,14 @@ class NetworkOut(_Out):
     transfers: list[TransferOut]
 
 
+class ReloadOut(_Out):
+    result: Literal["ok", "failed"]
+    at: str = Field(description="when the reload finished (ISO 8601 with offset)")
+    version: str | None = Field(description="the version of the set that was loaded, when it loaded")
+    error: str | None
+    seconds: float = Field(description="load, verify and warm time (s)")
+
+
 class ModelsOut(_Out):
     api_version: str
     state: Literal["loading", "warming", "ready", "failed"]
@@ -323,7 +332,8 @@ class ModelsOut(_Out):
     size: int
     empty: bool
     reason: str | None
-    models_dir: str
+    models_dir: str = Field(description="the models directory's name (no absolute path)")
+    reload: ReloadOut | None = Field(None, description="the last hot reload (POST /models/reload or SIGHUP), if any")
     manifest: dict = Field(description="the ensemble's manifest.json ({} for the empty ensemble)")
 
 
