@@ -95,7 +95,7 @@ def references(net: Network, states, path: Path, time_limit: float) -> dict:
         t = time.perf_counter()
         res = solve_milp(net, state, time_limit, 1e-4)
         cache[key] = {"part": part, "s0": state.s0, "digest": dg, "status": res.status.value,
-                      "objective": res.objective, "bound": res.bound, "mip_gap": res.mip_gap,
+                      "objective": res.objective, "bound": res.dual_bound, "mip_gap": res.mip_gap,
                       "time_s": time.perf_counter() - t, "nodes": res.nodes, "time_limit_s": time_limit}
         save(path, cache)
         print(f"reference seed={seed} s0={state.s0} {part}: {res.status.value} {res.objective} "

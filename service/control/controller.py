@@ -249,7 +249,7 @@ class Controller:
         attempts.append(Attempt(MILP, res.status.value, clock() - t, res.iterations, res.objective))
         if res.status.feasible and res.objective is not None:
             return finish(ControlStatus.OK, MILP, res, tried, quality=Quality(res.objective, None, None).tightened(
-                res.bound, BoundSource.MILP), polished=Polish(PolishOutcome.SKIPPED, reason="the answer is the MILP's"))
+                res.dual_bound, BoundSource.MILP), polished=Polish(PolishOutcome.SKIPPED, reason="the answer is the MILP's"))
         if res.status == SolveStatus.INFEASIBLE:
             return finish(ControlStatus.INFEASIBLE, None, None, tried,
                           "no schedule satisfies the constraints: every ensemble member and fallback plan is infeasible "
@@ -310,7 +310,7 @@ class Controller:
         attempts.append(Attempt(POLISH, done.status or done.outcome.value, done.time_s,
                                 0 if found is None else found.iterations, None if found is None else found.objective))
         if found is not None:
-            quality = quality.tightened(found.bound, BoundSource.MILP)
+            quality = quality.tightened(found.dual_bound, BoundSource.MILP)
         if done.outcome != PolishOutcome.IMPROVED or found is None or found.objective is None:
             return res, source, quality, done
         # The bound is the state's, not the plan's: it carries over to the cheaper schedule (capped at its objective).

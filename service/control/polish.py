@@ -15,6 +15,7 @@ optimum (up to the solvers' feasibility tolerances, 1e-7).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -57,8 +58,8 @@ class Quality:
 
     def tightened(self, bound: float | None, source: BoundSource) -> Quality:
         """This quality with ``bound`` if it is a better (higher) one."""
-        if bound is None or (self.bound is not None and bound <= self.bound):
-            return self
+        if bound is None or not math.isfinite(bound) or (self.bound is not None and bound <= self.bound):
+            return self  # no bound (HiGHS reports -inf when it proved nothing), or not a better one
         return Quality(self.objective, min(bound, self.objective), source)
 
 
@@ -79,9 +80,10 @@ def relaxation_bound(model: HighsModel, time_limit: float) -> float | None:
     if time_limit < MIN_POLISH_S / 5:
         return None
     try:
-        return model.solve_relaxation(time_limit)
+        bound = model.solve_relaxation(time_limit)
     except Exception:  # noqa: BLE001 - a missing bound is an answer without a certificate, not an error
         return None
+    return bound if math.isfinite(bound) else None
 
 
 def polish(problem: Problem, plan: MpcResult, time_limit: float, mip_rel_gap: float, threads: int = 1,

@@ -73,25 +73,66 @@ class HighsModel:
     # ------------------------------------------------------------------------------------------ solves
 
     def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
+                   mip_abs_gap: float = 0.0, cpu_limit: float | None = None,
                    start_point: np.ndarray | None = None) -> MpcResult:
         """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
 
-        ``start_point`` offers a whole column vector instead (e.g. the ``primal`` of a fixed-integer LP): HiGHS takes
-        a feasible one as its incumbent at once, with no completion solve.
+        HiGHS stops at whichever of ``mip_rel_gap`` and ``mip_abs_gap`` (objective units) is met first; 0 leaves
+        the absolute one off (HiGHS' own default is 1e-6). ``cpu_limit`` (s of this process's CPU time) stops
+        it from HiGHS' MIP interrupt callback, like the time limit (status ``time_limit``): unlike HiGHS' own
+        wall-clock limit it gives every solve the same work on a shared machine. ``start_point`` offers a whole
+        column vector instead of ``start`` (e.g. the ``primal`` of a fixed-integer LP): HiGHS takes a feasible one
+        as its incumbent at once, with no completion solve.
         """
         if self.mode != "milp":
             raise SolverError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
         if start_point is not None:
-            if len(start_point) != len(self.problem.cost):
-                raise ValueError(f"start_point has {len(start_point)} columns; the problem has {len(self.problem.cost)}")
-            h.setSolution(len(start_point), np.arange(len(start_point), dtype=np.int32), np.asarray(start_point, float))
+            n = len(self.problem.cost)
+            if len(start_point) != n:
+                raise ValueError(f"start_point has {len(start_point)} columns; the problem has {n}")
+            h.setSolution(n, np.arange(n, dtype=np.int32), np.asarray(start_point, float))
         elif start is not None:
             idx, val = integer_values(self.problem, start)
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
-        return self._run(milp=True)
+        h.setOptionValue("mip_abs_gap", float(mip_abs_gap) if mip_abs_gap > 0 else 1e-6)
+        if cpu_limit is None:
+            return self._run(milp=True)
+        deadline = time.process_time() + cpu_limit
+
+        def interrupt(kind, message, out, data_in, user) -> None:
+            if time.process_time() > deadline:
+                data_in.user_interrupt = True
+
+        h.setCallback(interrupt, None)
+        h.startCallback(highspy.cb.kCallbackMipInterrupt)
+        try:
+            return self._run(milp=True)
+        finally:
+            h.stopCallback(highspy.cb.kCallbackMipInterrupt)
+
+    def solve_relaxation(self, time_limit: float = 240.0) -> float:
+        """The LP relaxation's optimum (integrality dropped): a proven lower bound on the MILP, -inf if not solved.
+
+        On a fresh model it leaves the model relaxed: :meth:`solve_fixed` then fixes integers warm from the
+        relaxation's basis. After :meth:`solve_fixed` (LP mode) the integer columns get their MILP bounds back and
+        the relaxation re-solves warm from the fixed LP's basis (a few hundred iterations on Beijing, about one warm
+        fixed LP); the next :meth:`solve_fixed` fixes them again. Take :meth:`basis` first if the fixed LP's is wanted.
+        """
+        idx = self.problem.integer.astype(np.int32)
+        if self.mode == "milp":
+            self.highs.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
+            self.mode = "relaxed"
+        elif self.mode == "lp":
+            p = self.problem
+            self.highs.changeColsBounds(len(idx), idx, p.col_lower[idx], p.col_upper[idx])
+        self.highs.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+        self.highs.run()
+        if self.highs.getModelStatus() != _HS.kOptimal:
+            return -np.inf
+        return float(self.highs.getInfo().objective_function_value)
 
     def solve_fixed(self, integers: Integers, time_limit: float = 240.0) -> MpcResult:
         """Solve the LP with ``integers`` fixed; a second call re-solves warm from the previous basis."""
@@ -104,35 +145,15 @@ class HighsModel:
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         return self._run(milp=False, integers=integers)
 
-    def solve_relaxation(self, time_limit: float = 240.0) -> float | None:
-        """The optimum of the MILP's LP relaxation, a proven lower bound on every schedule of this state.
-
-        Called after :meth:`solve_fixed`: the integer columns (already continuous) get their MILP bounds back and
-        the LP re-solves warm from the fixed LP's basis (a few hundred iterations on Beijing, about as cheap as one
-        warm fixed LP). None unless solved to optimality (only an optimal LP's value is a bound). The next
-        :meth:`solve_fixed` fixes the integers again, so the model stays usable; take :meth:`basis` first if
-        the fixed LP's basis is wanted.
-        """
-        if self.mode != "lp":
-            raise RuntimeError("solve_relaxation follows solve_fixed (LP mode)")
-        p, h = self.problem, self.highs
-        idx = np.asarray(p.integer, dtype=np.int32)
-        h.changeColsBounds(len(idx), idx, p.col_lower[idx], p.col_upper[idx])
-        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
-        h.run()
-        if h.getModelStatus() != _HS.kOptimal:
-            return None
-        return float(h.getInfo().objective_function_value)
-
     def track_incumbents(self) -> None:
         """Keep each improving MILP solution as HiGHS finds it (its callback gives it in the original column space),
         so that a solve that has to be abandoned still yields its best schedule (:meth:`incumbent_result`)."""
-        self.incumbent: tuple[float, np.ndarray, float | None] | None = None
+        self.incumbent: tuple[float, np.ndarray, float] | None = None
 
         def keep(event) -> None:
             out = event.data_out
             self.incumbent = (float(out.objective_function_value), np.array(out.mip_solution, dtype=float),
-                              _finite(float(out.mip_dual_bound)))
+                              float(out.mip_dual_bound))
 
         self.highs.cbMipImprovingSolution.subscribe(keep)
 
@@ -143,7 +164,7 @@ class HighsModel:
             return None
         objective, x, bound = found
         lines, integers = schedule(self.problem, x)
-        return MpcResult(SolveStatus.TIME_LIMIT, objective, integers, lines, 0.0, 0, primal=x, bound=bound)
+        return MpcResult(SolveStatus.TIME_LIMIT, objective, integers, lines, 0.0, 0, dual_bound=bound, primal=x)
 
     def interruptible(self) -> None:
         """Let :meth:`cancel` stop the next solve (through HiGHS' user-interrupt callback; costs a little speed)."""
@@ -185,20 +206,11 @@ class HighsModel:
         iterations = int(info.simplex_iteration_count)
         gap = float(info.mip_gap) if milp else None
         nodes = int(info.mip_node_count) if milp else None
-        bound = _dual_bound(info) if milp else None
+        bound = float(info.mip_dual_bound) if milp else None
         if not status.feasible:
-            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes, bound=bound)
+            return MpcResult(status, None, None, None, elapsed, iterations, gap, nodes, dual_bound=bound)
         x = np.asarray(h.getSolution().col_value)
         lines, found = schedule(self.problem, x)
         ints = integers if integers is not None else found
         return MpcResult(status, float(info.objective_function_value), ints, lines, elapsed, iterations, gap, nodes,
-                         primal=x, bound=bound)
-
-
-def _dual_bound(info) -> float | None:
-    """HiGHS' proven lower bound of a MILP solve; None when the search proved nothing (it reports +-inf then)."""
-    return _finite(float(info.mip_dual_bound))
-
-
-def _finite(x: float) -> float | None:
-    return x if np.isfinite(x) else None
+                         dual_bound=bound, primal=x)

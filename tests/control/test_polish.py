@@ -66,7 +66,7 @@ def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny,
 
     def spy(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
         seen.append(time_limit)
-        return original(self, time_limit, mip_rel_gap, start, start_point)
+        return original(self, time_limit, mip_rel_gap, start, start_point=start_point)
 
     monkeypatch.setattr(HighsModel, "solve_milp", spy)
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=0.5, polish_s=5.0, polish_mip_gap=1e-9),
@@ -178,7 +178,7 @@ def test_an_abandoned_solve_still_answers_its_best_schedule(tiny, plant_state, m
     release = threading.Event()
 
     def deaf_after_finding(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
-        self.incumbent = (best.objective, best.primal, best.bound)  # as the callback would have kept it
+        self.incumbent = (best.objective, best.primal, best.dual_bound)  # as the callback would have kept it
         release.wait(30)
         return MpcResult(SolveStatus.TIME_LIMIT_NO_SOLUTION, None, None, None, 0.0, 0)
 
