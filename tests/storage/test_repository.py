@@ -15,14 +15,6 @@ def decision(i: str, status: str = "ok") -> NewDecision:
                        provenance={"source": "network:0"}, timings={"solve": 0.01}, response={"schedule_id": i})
 
 
-@pytest.fixture
-def repo(database_url):
-    engine = make_engine(database_url)
-    upgrade(engine)
-    yield Repository(sessions(engine))
-    engine.dispose()
-
-
 def now():
     return datetime.now(timezone.utc)
 

@@ -2,19 +2,7 @@
 
 from datetime import datetime, timezone
 
-import pytest
-
-from service.storage.database import make_engine, sessions
-from service.storage.migrate import upgrade
-from service.storage.repository import NewDecision, Repository, body_hash
-
-
-@pytest.fixture
-def repo(database_url):
-    engine = make_engine(database_url)
-    upgrade(engine)
-    yield Repository(sessions(engine))
-    engine.dispose()
+from service.storage.repository import NewDecision, body_hash
 
 
 def save(repo, i: str, stream: str, status: str = "ok") -> None:
