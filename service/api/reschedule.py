@@ -17,7 +17,8 @@ from datetime import datetime
 from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
 from service.api.schemas import RescheduleRequest
-from service.control.controller import Controller, ControlResult, ControlStatus
+from service.control.controller import NOT_LP, Controller, ControlResult, ControlStatus
+from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError, StorageError
 from service.mpc.solve import solve_milp
 from service.network.case import Network
@@ -82,7 +83,7 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime,
     state = to_state(sv.network, req, sv.horizon, sv.expected)
     t_convert = time.perf_counter() - t0
     try:
-        cr = sv.controller.decide(state)
+        cr = sv.controller.decide(state, stream=req.stream or DEFAULT_STREAM)
     except StateError as exc:  # the validator's violations, named by the request's line index
         raise invalid_state(req, exc) from exc
     timings = {"queue": queued, "convert": t_convert} | cr.timings
@@ -94,7 +95,9 @@ def handle(sv: Serving, req: RescheduleRequest, received_at: datetime,
     try:
         stored = sv.repo.save(req.request_id, received_at, digest, body, NewDecision(
             id=schedule_id, s0=state.s0, status=cr.status.value, source=cr.source, objective=cr.objective,
-            model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response))
+            model_version=cr.model_version, provenance=response["provenance"], timings=timings, response=response,
+            stream=cr.stream, bound=None if cr.quality is None else cr.quality.bound,
+            certified_gap_pct=None if cr.quality is None else cr.quality.certified_gap_pct))
     except StorageError as exc:
         raise _storage(exc) from exc
     timings["persist"] = time.perf_counter() - t_p
@@ -134,11 +137,15 @@ def _observe(cr: ControlResult, timings: dict) -> None:
         metrics.stage_seconds.labels(stage).observe(v)
     metrics.ensemble_attempts.observe(cr.networks_tried)
     for a in cr.attempts:
-        if a.source != "infer" and a.source != "fallback:milp":
+        if a.source not in NOT_LP:
             metrics.lp_iterations.observe(a.iterations)
     if ok:
         metrics.decisions_total.labels(cr.source).inc()
         metrics.last_decision_timestamp.set(time.time())
+    if cr.polish is not None:
+        metrics.polish_total.labels(cr.polish.outcome.value).inc()
+    if cr.quality is not None and cr.quality.certified_gap_pct is not None:
+        metrics.certified_gap.observe(cr.quality.certified_gap_pct / 100.0)
 
 
 def shadow_check(sv: Serving, limits: ShadowLimits, schedule_id: str, req: RescheduleRequest, served: float,

@@ -8,7 +8,7 @@ import time
 from datetime import datetime, timezone
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, Header, Query, Request
 from fastapi.responses import JSONResponse, Response
 from starlette.background import BackgroundTask
 
@@ -20,7 +20,17 @@ from service.api.problems import TYPES, ProblemError, responses
 from service.api.request_log import note
 from service.api.responses import FastJSONResponse
 from service.api.runtime import ModelState, Runtime
-from service.api.schemas import Health, ModelsOut, NetworkOut, ProblemType, Readiness, ReloadOut, RescheduleRequest
+from service.api.schemas import (
+    STREAM_MAX,
+    STREAM_PATTERN,
+    Health,
+    ModelsOut,
+    NetworkOut,
+    ProblemType,
+    Readiness,
+    ReloadOut,
+    RescheduleRequest,
+)
 from service.api.strict import StrictJSONRoute
 from service.api.svg import diagram
 from service.api.version import API_VERSION
@@ -69,7 +79,11 @@ def stream_of(request: Request, req: RescheduleRequest) -> str | None:
              operation_id="reschedule", response_class=FastJSONResponse,
              responses={200: ANSWER} | responses(401, 409, 413, 422, 429, 503))
 async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Request, view: ViewQuery = View.FULL,
-                          internals: InternalsQuery = False) -> FastJSONResponse:
+                          internals: InternalsQuery = False,
+                          x_resched_stream: Annotated[str | None, Header(
+                              min_length=1, max_length=STREAM_MAX, pattern=STREAM_PATTERN,
+                              description="the dispatch stream, when the body has no stream field (the field wins; "
+                                          "both and different is a 422)")] = None) -> FastJSONResponse:
     """Reschedule the network from this state: the decision to apply now and the whole window.
 
     Every answer is stored before it is sent (``GET /schedules/{id}``); an answer of 1 KB or more is gzip-compressed
@@ -79,6 +93,7 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Reque
     note(request, request_id=req.request_id, stream=stream_of(request, req))
     if rt.state != ModelState.READY or rt.registry.current is None:
         raise _not_ready(rt)
+    req = with_stream(req, x_resched_stream)
     try:
         waited = await rt.admission.acquire()
     except Refused as exc:
@@ -110,6 +125,20 @@ async def post_reschedule(req: RescheduleRequest, rt: RuntimeDep, request: Reque
                 rt.shadow_slot.release()
         task = BackgroundTask(submit)
     return FastJSONResponse(render(body, view, internals), background=task)
+
+
+def with_stream(req: RescheduleRequest, header: str | None) -> RescheduleRequest:
+    """The request with the stream of the X-Resched-Stream header when its body names none: the body field is
+    the primary way (it is stored with the request and part of its idempotency digest)."""
+    if header is None:
+        return req
+    if req.stream is None:
+        return req.model_copy(update={"stream": header})
+    if req.stream != header:
+        msg = f"stream {req.stream!r} in the body and {header!r} in X-Resched-Stream differ; send one"
+        raise ProblemError(422, "invalid-request", "The request does not match the schema", f"stream: {msg}",
+                           "invalid", errors=[{"field": "stream", "message": msg}])
+    return req
 
 
 def _stored(rt: Runtime, schedule_id: str) -> dict:

@@ -72,7 +72,8 @@ class Runtime:
             self.network, s.models_dir,
             ControlConfig(budget_s=s.budget_s, milp_s=s.milp_fallback_s, top_k=s.top_k,
                           highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests,
-                          tolerances=Tolerances(operating_s=s.state_tolerance_s, pax=s.state_tolerance_pax)),
+                          tolerances=Tolerances(operating_s=s.state_tolerance_s, pax=s.state_tolerance_pax),
+                          certify=s.certify, polish_s=s.polish_s, polish_mip_gap=s.polish_mip_gap, streams=s.streams),
             warm_state=self._warm_state, predictor=predictor, torch_threads=s.torch_threads,
             on_loaded=self._on_loaded)
         self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")
@@ -142,7 +143,7 @@ class Runtime:
         return Plant(self.network, self.expected, spec.s0, spec.depot).state(self.settings.horizon)
 
     def _on_loaded(self, served: Served) -> None:
-        self._restore_previous_plan(served)
+        self._restore_previous_plans(served)
 
     def _export(self) -> None:
         """Export what serves now (after a load or reload): the model version and the build info."""
@@ -164,19 +165,25 @@ class Runtime:
         self.refresh_ready()
         return outcome
 
-    def _restore_previous_plan(self, served: Served) -> None:
-        """Hand the controller the last stored schedule as its previous plan, so that fallback (a), the shifted
-        previous plan, survives a restart. Best effort: another case or horizon, or a database error, is skipped."""
+    def _restore_previous_plans(self, served: Served) -> None:
+        """Hand the controller each stream's last stored schedule as its previous plan, so that fallback (a), the
+        shifted previous plan, survives a restart. Best effort: another case or horizon, or a database error, is
+        skipped (that stream's ladder starts from the initial plan)."""
         try:
-            body = self.repo.last_ok_response()
-            if body is None or body.get("horizon") != self.settings.horizon or body.get("schedule") is None:
-                return
-            integers = integers_from_body(self.network, body)
-        except Exception as exc:  # noqa: BLE001 - without it the ladder starts from the initial plan, as before
-            log.warning("previous plan not restored: %s: %s", type(exc).__name__, exc)
+            found = self.repo.last_ok_responses(self.settings.streams)
+        except Exception as exc:  # noqa: BLE001 - without them the ladders start from the initial plan, as before
+            log.warning("previous plans not restored: %s: %s", type(exc).__name__, exc)
             return
-        served.controller.restore(int(body["s0"]), integers, self.settings.horizon)
-        log.info("previous plan restored from the decision for s0=%d", body["s0"])
+        for stream, body in found.items():  # oldest first, so the LRU order is kept
+            try:
+                if body.get("horizon") != self.settings.horizon or body.get("schedule") is None:
+                    continue
+                integers = integers_from_body(self.network, body)
+            except Exception as exc:  # noqa: BLE001
+                log.warning("previous plan of stream %r not restored: %s: %s", stream, type(exc).__name__, exc)
+                continue
+            served.controller.restore(int(body["s0"]), integers, self.settings.horizon, stream)
+            log.info("previous plan of stream %r restored from the decision for s0=%d", stream, body["s0"])
 
     def public(self, text: str | None) -> str | None:
         """``text`` (an error or reason) without the server's absolute paths: the models directory is named by
@@ -199,6 +206,8 @@ class Runtime:
     def close(self) -> None:
         """Graceful: finish control calls in flight, drop queued shadow checks, close the database."""
         self._stop.set()
+        if self.controller is not None:
+            self.controller.cancel()  # polishes in flight answer with their plans now
         self.executor.shutdown(wait=True)
         self.shadow_executor.shutdown(wait=False, cancel_futures=True)
         self.registry.close()

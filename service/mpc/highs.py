@@ -73,18 +73,26 @@ class HighsModel:
     # ------------------------------------------------------------------------------------------ solves
 
     def solve_milp(self, time_limit: float = 240.0, mip_rel_gap: float = 1e-3, start: Integers | None = None,
-                   mip_abs_gap: float = 0.0, cpu_limit: float | None = None) -> MpcResult:
+                   mip_abs_gap: float = 0.0, cpu_limit: float | None = None,
+                   start_point: np.ndarray | None = None) -> MpcResult:
         """Solve the MILP; ``start`` offers HiGHS integers to complete into a first incumbent (a MIP start).
 
         HiGHS stops at whichever of ``mip_rel_gap`` and ``mip_abs_gap`` (objective units) is met first; 0 leaves
         the absolute one off (HiGHS' own default is 1e-6). ``cpu_limit`` (s of this process's CPU time) stops
         it from HiGHS' MIP interrupt callback, like the time limit (status ``time_limit``): unlike HiGHS' own
-        wall-clock limit it gives every solve the same work on a shared machine.
+        wall-clock limit it gives every solve the same work on a shared machine. ``start_point`` offers a whole
+        column vector instead of ``start`` (e.g. the ``primal`` of a fixed-integer LP): HiGHS takes a feasible one
+        as its incumbent at once, with no completion solve.
         """
         if self.mode != "milp":
             raise SolverError("this model has been switched to LP mode; build a new one for the MILP")
         h = self.highs
-        if start is not None:
+        if start_point is not None:
+            n = len(self.problem.cost)
+            if len(start_point) != n:
+                raise ValueError(f"start_point has {len(start_point)} columns; the problem has {n}")
+            h.setSolution(n, np.arange(n, dtype=np.int32), np.asarray(start_point, float))
+        elif start is not None:
             idx, val = integer_values(self.problem, start)
             h.setSolution(len(idx), idx, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
@@ -108,12 +116,18 @@ class HighsModel:
     def solve_relaxation(self, time_limit: float = 240.0) -> float:
         """The LP relaxation's optimum (integrality dropped): a proven lower bound on the MILP, -inf if not solved.
 
-        Leaves the model relaxed: :meth:`solve_fixed` then fixes integers warm from the relaxation's basis.
+        On a fresh model it leaves the model relaxed: :meth:`solve_fixed` then fixes integers warm from the
+        relaxation's basis. After :meth:`solve_fixed` (LP mode) the integer columns get their MILP bounds back and
+        the relaxation re-solves warm from the fixed LP's basis (a few hundred iterations on Beijing, about one warm
+        fixed LP); the next :meth:`solve_fixed` fixes them again. Take :meth:`basis` first if the fixed LP's is wanted.
         """
+        idx = self.problem.integer.astype(np.int32)
         if self.mode == "milp":
-            idx = self.problem.integer.astype(np.int32)
             self.highs.changeColsIntegrality(len(idx), idx, np.full(len(idx), highspy.HighsVarType.kContinuous))
             self.mode = "relaxed"
+        elif self.mode == "lp":
+            p = self.problem
+            self.highs.changeColsBounds(len(idx), idx, p.col_lower[idx], p.col_upper[idx])
         self.highs.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         self.highs.run()
         if self.highs.getModelStatus() != _HS.kOptimal:
@@ -130,6 +144,36 @@ class HighsModel:
         h.changeColsBounds(len(idx), idx, val, val)
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         return self._run(milp=False, integers=integers)
+
+    def track_incumbents(self) -> None:
+        """Keep each improving MILP solution as HiGHS finds it (its callback gives it in the original column space),
+        so that a solve that has to be abandoned still yields its best schedule (:meth:`incumbent_result`)."""
+        self.incumbent: tuple[float, np.ndarray, float] | None = None
+
+        def keep(event) -> None:
+            out = event.data_out
+            self.incumbent = (float(out.objective_function_value), np.array(out.mip_solution, dtype=float),
+                              float(out.mip_dual_bound))
+
+        self.highs.cbMipImprovingSolution.subscribe(keep)
+
+    def incumbent_result(self) -> MpcResult | None:
+        """The best solution the running (or abandoned) solve has found so far, as a ``time_limit`` result."""
+        found = getattr(self, "incumbent", None)
+        if found is None:
+            return None
+        objective, x, bound = found
+        lines, integers = schedule(self.problem, x)
+        return MpcResult(SolveStatus.TIME_LIMIT, objective, integers, lines, 0.0, 0, dual_bound=bound, primal=x)
+
+    def interruptible(self) -> None:
+        """Let :meth:`cancel` stop the next solve (through HiGHS' user-interrupt callback; costs a little speed)."""
+        self.highs.HandleUserInterrupt = True
+
+    def cancel(self) -> None:
+        """Ask a running solve of an :meth:`interruptible` model to stop; it returns its incumbent (status
+        ``time_limit``). Safe from another thread."""
+        self.highs.cancelSolve()
 
     def set_basis(self, basis) -> None:
         """Start the next LP solve from a basis of an earlier model with the same layout.

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, String
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
@@ -36,6 +36,7 @@ class DecisionRecord(Base):
     persist), compressed."""
 
     __tablename__ = "decisions"
+    __table_args__ = (Index("ix_decisions_stream_created_at", "stream", "created_at"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)  # the schedule id (uuid4 hex)
     request_pk: Mapped[int] = mapped_column(ForeignKey("requests.id", ondelete="CASCADE"), unique=True)
@@ -51,4 +52,7 @@ class DecisionRecord(Base):
     response_z: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     shadow_objective: Mapped[float | None] = mapped_column(Float, nullable=True)
     shadow_gap: Mapped[float | None] = mapped_column(Float, nullable=True)
+    stream: Mapped[str] = mapped_column(String(64), server_default="default")  # the dispatch stream
+    bound: Mapped[float | None] = mapped_column(Float, nullable=True)  # proven lower bound on the objective
+    certified_gap_pct: Mapped[float | None] = mapped_column(Float, nullable=True)
     request: Mapped[RequestRecord] = relationship(back_populates="decision")

@@ -15,7 +15,7 @@ from datetime import datetime, timedelta, timezone
 from functools import wraps
 from typing import ParamSpec, TypeVar
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError, SQLAlchemyError
 from sqlalchemy.orm import sessionmaker
 
@@ -74,6 +74,9 @@ class NewDecision:
     provenance: dict
     timings: dict
     response: dict
+    stream: str = "default"
+    bound: float | None = None
+    certified_gap_pct: float | None = None
 
 
 class Repository:
@@ -107,7 +110,8 @@ class Repository:
             req.decision = DecisionRecord(
                 id=decision.id, created_at=datetime.now(timezone.utc), s0=decision.s0, status=decision.status,
                 source=decision.source, objective=decision.objective, model_version=decision.model_version,
-                provenance=decision.provenance, timings=decision.timings, response_z=pack(decision.response))
+                provenance=decision.provenance, timings=decision.timings, response_z=pack(decision.response),
+                stream=decision.stream, bound=decision.bound, certified_gap_pct=decision.certified_gap_pct)
             s.add(req)
             try:
                 s.commit()
@@ -129,6 +133,20 @@ class Repository:
             row = s.scalars(select(DecisionRecord).where(DecisionRecord.status == "ok")
                             .order_by(DecisionRecord.created_at.desc()).limit(1)).first()
             return None if row is None else response_of(row)
+
+    @_storage
+    def last_ok_responses(self, limit: int) -> dict[str, dict]:
+        """The latest response with a schedule of each of the ``limit`` streams answered most recently, by stream
+        (the previous plans to restore at start-up, one per dispatch stream)."""
+        with self.sessions() as s:
+            latest = (select(DecisionRecord.stream, func.max(DecisionRecord.created_at).label("at"))
+                      .where(DecisionRecord.status == "ok").group_by(DecisionRecord.stream)
+                      .order_by(func.max(DecisionRecord.created_at).desc()).limit(limit).subquery())
+            rows = s.scalars(select(DecisionRecord).join(
+                latest, (DecisionRecord.stream == latest.c.stream) & (DecisionRecord.created_at == latest.c.at))
+                .where(DecisionRecord.status == "ok").order_by(DecisionRecord.created_at)).all()
+            found = {row.stream: response_of(row) for row in rows}  # oldest first: the LRU order to restore
+            return {stream: body for stream, body in found.items() if body is not None}
 
     @_storage
     def get_decision(self, decision_id: str) -> dict | None:

@@ -11,6 +11,9 @@ data:
   RESCHED_HORIZON: "40"
   RESCHED_BUDGET_S: "10"
   RESCHED_MILP_FALLBACK_S: "5"
+  # The MILP polish after a learned plan (docs/service.md): its thread runs while the control call waits, so it
+  # keeps to one core per control call. 0 turns it off (answers still carry the LP-relaxation certificate).
+  RESCHED_POLISH_S: "5"
   RESCHED_MAX_CONCURRENCY: "2"
   # Requests beyond the workers wait in a FIFO queue (429 only when it is full or a wait passes the deadline).
   RESCHED_QUEUE_SIZE: "64"
