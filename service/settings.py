@@ -58,8 +58,8 @@ class Settings(BaseSettings):
     highs_threads: int = Field(1, ge=1, le=64, description="HiGHS threads per solve")
     torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads, set once per process")
     warm_across_requests: bool = Field(True, description="start each request's first LP from the previous request's basis")
-    polish_s: float = Field(5.0, ge=0, le=600, description="cap of the MILP polish after a learned plan (s; 0 = off); "
-                                                         "the polish also stays within what is left of the budget")
+    polish_s: float = Field(5.0, ge=0, le=600, description="the MILP polish of a learned plan ends at most this long "
+                                                         "after the request arrived (s; 0 = off), within the budget")
     certify: bool = Field(True, description="bound every answer by the LP relaxation of its MILP (about one warm LP "
                                             "more per request); off with POLISH_S=0, answers carry no bound")
     polish_mip_gap: float = Field(1e-3, gt=0, lt=1, description="the polish stops once it proves this relative gap")

@@ -201,7 +201,8 @@ class Controller:
             if cfg.polish_s > 0 and not record:  # the warm-up wants the LP's basis, not seconds of MILP
                 polished = Polish(PolishOutcome.SKIPPED, reason="warm-up")
             elif cfg.polish_s > 0 and source.startswith("network:"):
-                res, source, quality, polished = self._polish(session, res, source, quality, deadline, attempts)
+                until = min(t0 + cfg.polish_s, deadline)
+                res, source, quality, polished = self._polish(session, res, source, quality, until, attempts)
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
                 polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
             return finish(ControlStatus.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
@@ -294,15 +295,17 @@ class Controller:
                 out.append((rank, res, model))
         return out
 
-    def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, deadline: float,
+    def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, until: float,
                 attempts: list[Attempt]) -> tuple[MpcResult, str, Quality, Polish]:
-        """The MILP from ``res`` in the time left (at most ``polish_s``): the better answer and its quality."""
+        """The MILP from ``res`` until ``until`` (``polish_s`` after the call began, within the budget): the better
+        answer and its quality. Counting the cap from the call's start, not from the learned plan, keeps the whole
+        answer within ``polish_s`` plus the guard however long the learned plan took (a loaded machine)."""
         cfg, clock = self.config, self.clock
         gap = quality.certified_gap_pct
         if gap is not None and gap <= cfg.polish_mip_gap * 100:
             return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=(
                 f"the LP relaxation already certifies {gap:.3g} % <= the polish gap {cfg.polish_mip_gap * 100:.3g} %"))
-        left = min(cfg.polish_s, deadline - clock() - RESERVE_S)
+        left = until - clock() - RESERVE_S
         if left < MIN_POLISH_S:
             return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=f"{max(left, 0.0):.3g} s left in the budget")
         found, done = polish(session.problem, res, left, cfg.polish_mip_gap, cfg.highs_threads, cfg.polish_guard_s,

@@ -78,11 +78,29 @@ def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny,
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=10.0, polish_s=1.5, polish_mip_gap=1e-9),
                      clock=lambda: 100.0)
     ctl.decide(plant_state)
-    assert seen[-1] == pytest.approx(1.5)
+    assert seen[-1] == pytest.approx(1.5 - RESERVE_S)
     # nothing left: no MILP at all, the learned plan is answered
     n = len(seen)
     res = ctl.decide(plant_state, budget_s=RESERVE_S)
     assert len(seen) == n and res.source == "network:0" and res.polish.outcome == PolishOutcome.SKIPPED
+
+
+def test_the_polish_cap_counts_from_the_request_not_from_the_learned_plan(tiny, plant_state, monkeypatch):
+    """The call starts at t = 100 and every later reading is t = 101: the learned plan "took" 1 s, so a 1.5 s cap
+    leaves the MILP 0.5 s (less the reserve), and the answer still ends within the cap plus the guard."""
+    seen = []
+    original = HighsModel.solve_milp
+
+    def spy(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
+        seen.append(time_limit)
+        return original(self, time_limit, mip_rel_gap, start, start_point=start_point)
+
+    monkeypatch.setattr(HighsModel, "solve_milp", spy)
+    readings = iter([100.0])
+    ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=10.0, polish_s=1.5, polish_mip_gap=1e-9),
+                     clock=lambda: next(readings, 101.0))
+    res = ctl.decide(plant_state)
+    assert res.status == ControlStatus.OK and seen == [pytest.approx(0.5 - RESERVE_S)]
 
 
 def test_a_polish_that_raises_keeps_the_learned_answer(tiny, plant_state, monkeypatch):
