@@ -197,6 +197,8 @@ def main() -> int:
     ap.add_argument("--budget", type=float, default=10.0, help="the control budget (RESCHED_BUDGET_S)")
     ap.add_argument("--fresh", action="store_true", help="recompute the controller runs (the references stay cached)")
     ap.add_argument("--out", type=Path, default=RESULTS / "anytime.json")
+    ap.add_argument("--machine-note", default="2 cores, other jobs running: latencies are upper bounds",
+                    help="what else ran on the machine during the controller runs (written into the report)")
     args = ap.parse_args()
     net = load_case(args.case)
     states = held_out_states(net, args.per_part)
@@ -232,7 +234,7 @@ def main() -> int:
             rows.append(r | {"reference": ref["objective"], "reference_status": ref["status"],
                              "gap_to_optimum_pct": gap_pct(r["objective"], ref["objective"])})
     summary = {"case": args.case, "states": len(states), "budget_s": args.budget, "machine": platform.platform(),
-               "shared_machine": "2 cores shared with five other engineers' jobs: latencies are upper bounds",
+               "shared_machine": args.machine_note,
                "reference": {"mip_rel_gap": 1e-4, "time_limit_s": args.reference_limit,
                              "optimal": sum(refs[str(s)]["status"] == "optimal" for _, s, _ in states),
                              "time_s": stats([refs[str(s)]["time_s"] for _, s, _ in states])},
