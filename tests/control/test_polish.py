@@ -59,9 +59,10 @@ def test_polished_objective_and_bound_bracket_the_brute_force_optimum(tiny, seed
         (learned.objective - off.quality.bound) / learned.objective * 100, rel=1e-9)
 
 
-def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny, plant_state, monkeypatch):
-    """The clock stands still, so the time left is exactly the budget: the MILP must be given less than it."""
-    seen = []
+@pytest.fixture
+def milp_limits(monkeypatch):
+    """The time limit of every MILP solve, in call order (the solve itself still runs)."""
+    seen: list[float] = []
     original = HighsModel.solve_milp
 
     def spy(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
@@ -69,6 +70,12 @@ def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny,
         return original(self, time_limit, mip_rel_gap, start, start_point=start_point)
 
     monkeypatch.setattr(HighsModel, "solve_milp", spy)
+    return seen
+
+
+def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny, plant_state, milp_limits):
+    """The clock stands still, so the time left is exactly the budget: the MILP must be given less than it."""
+    seen = milp_limits
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=0.5, polish_s=5.0, polish_mip_gap=1e-9),
                      clock=lambda: 100.0)
     res = ctl.decide(plant_state)
@@ -85,17 +92,10 @@ def test_a_budget_smaller_than_the_polish_cap_bounds_the_solver_time_limit(tiny,
     assert len(seen) == n and res.source == "network:0" and res.polish.outcome == PolishOutcome.SKIPPED
 
 
-def test_the_polish_cap_counts_from_the_request_not_from_the_learned_plan(tiny, plant_state, monkeypatch):
+def test_the_polish_cap_counts_from_the_request_not_from_the_learned_plan(tiny, plant_state, milp_limits):
     """The call starts at t = 100 and every later reading is t = 101: the learned plan "took" 1 s, so a 1.5 s cap
     leaves the MILP 0.5 s (less the reserve), and the answer still ends within the cap plus the guard."""
-    seen = []
-    original = HighsModel.solve_milp
-
-    def spy(self, time_limit=240.0, mip_rel_gap=1e-3, start=None, start_point=None):
-        seen.append(time_limit)
-        return original(self, time_limit, mip_rel_gap, start, start_point=start_point)
-
-    monkeypatch.setattr(HighsModel, "solve_milp", spy)
+    seen = milp_limits
     readings = iter([100.0])
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(budget_s=10.0, polish_s=1.5, polish_mip_gap=1e-9),
                      clock=lambda: next(readings, 101.0))
