@@ -184,7 +184,7 @@ CANDIDATE_WALL_LIMIT = 30.0  # s: the candidates were measured with a wall-clock
 
 
 def candidates(time_limit: float) -> dict[str, LabelSettings]:
-    base = LabelSettings(time_limit=time_limit, cpu_limit=None, start="none", relaxation=False)
+    base = LabelSettings(time_limit=time_limit, cpu_limit=None, start="none", relaxation=False, milp_gap=1e-3)
     prev = replace(base, start="previous")
     return {"none": base, "previous": prev, "ensemble": replace(base, start="ensemble"),
             "previous+abs100": replace(prev, mip_abs_gap=100.0), "previous+abs200": replace(prev, mip_abs_gap=200.0),

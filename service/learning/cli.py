@@ -33,7 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--time-limit", type=float, default=d.time_limit, help="MILP wall-clock limit per step (s, a backstop)")
     g.add_argument("--cpu-limit", type=float, default=d.cpu_limit,
                    help="MILP CPU-time limit per step (s): the same work per solve however loaded the machine")
-    g.add_argument("--mip-gap", type=float, default=d.mip_gap, help="mip_rel_gap: where HiGHS stops")
+    g.add_argument("--mip-gap", type=float, default=d.mip_gap,
+                   help="the relaxation shortcut's gap: a MIP start this close to the LP relaxation is the label")
+    g.add_argument("--milp-gap", type=float, default=d.milp_gap,
+                   help="mip_rel_gap of the MILP when the shortcut fails (default: the label gap)")
     g.add_argument("--mip-abs-gap", type=float, default=d.mip_abs_gap,
                    help="mip_abs_gap in objective units (0: off); HiGHS stops at whichever gap is met first")
     g.add_argument("--max-gap", type=float, default=d.max_gap,
@@ -105,7 +108,7 @@ def run_generate(args) -> int:
     settings = DataSettings(args.case, args.steps, args.horizon, args.time_limit, args.mip_gap, args.segments,
                             args.segment_length, args.mip_abs_gap, args.max_gap, args.start, args.models,
                             args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast,
-                            args.cpu_limit)
+                            args.cpu_limit, args.milp_gap)
     args.out.mkdir(parents=True, exist_ok=True)
     manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args),
                         log_file=(args.log or args.out / "generate.log").resolve())

@@ -65,7 +65,7 @@ class DataSettings:
     steps: int = 30
     horizon: int = 40
     time_limit: float = 300.0  # s of wall clock per MILP (a backstop)
-    mip_gap: float = 1e-3  # mip_rel_gap: where HiGHS stops
+    mip_gap: float = 1e-3  # the relaxation shortcut's gap (LabelSettings.mip_rel_gap)
     segments: int = 4
     segment_length: int = 9
     mip_abs_gap: float = 200.0  # objective units (capped per state by the LP relaxation, labeller.abs_gap); 0 = off
@@ -78,6 +78,7 @@ class DataSettings:
     demand_step: int = 40  # services between the knots of a varying multiplier
     forecast: str = "realised"  # or "expected": the controller sees the (scaled) expected rates
     cpu_limit: float = 10.0  # s of CPU per MILP: the limit that decides
+    milp_gap: float = 5e-3  # the MILP's mip_rel_gap when the shortcut fails (LabelSettings.milp_gap)
 
     @property
     def reduction(self) -> ReductionSpec:
@@ -85,8 +86,9 @@ class DataSettings:
 
     @property
     def labelling(self) -> LabelSettings:
-        return LabelSettings(self.time_limit, self.cpu_limit, self.mip_gap, self.mip_abs_gap, self.max_gap, self.start,
-                             self.models)
+        return LabelSettings(time_limit=self.time_limit, cpu_limit=self.cpu_limit, mip_rel_gap=self.mip_gap,
+                             mip_abs_gap=self.mip_abs_gap, max_gap=self.max_gap, start=self.start, models=self.models,
+                             milp_gap=self.milp_gap)
 
 
 def shard_name(seed: int) -> str:

@@ -1,11 +1,14 @@
 """The certified labeller: the MILP controller of data generation, with a MIP start and a certificate per step.
 
-Each step solves the state's MILP with a CPU-time limit (and a wall-clock backstop), stopping at ``mip_rel_gap`` or ``mip_abs_gap``, whichever
-comes first. HiGHS gets a MIP start: the previous step's incumbent shifted by one service (consecutive states
-of an episode share all but one free service) and/or the bundled ensemble's plan, whichever the LP rates
-lower. Before the MILP, the start's LP and the LP relaxation are solved: when the relaxation's bound already
-meets the stopping rule, that pair is the certificate and the MILP is skipped. The incumbent is applied to the plant however the solve ended. It becomes a label when its certified
-gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
+A step first solves two LPs: the MIP start's (the previous step's incumbent shifted by one service, since
+consecutive states of an episode share all but one free service, and/or the bundled ensemble's plan, whichever
+the LP rates lower) and the LP relaxation. When the relaxation's bound proves the start within ``mip_rel_gap``
+(or ``mip_abs_gap``), that pair is the certificate and the MILP is skipped: about half the states, at a
+fraction of a second. Otherwise the MILP runs from the start with a CPU-time limit (and a wall-clock
+backstop) and stops at ``milp_gap``, by default the label gap itself: a slow state stops at its first
+certificate good enough for a label instead of spending its whole limit on the last tenth of a per cent
+(docs/learning.md, "Certified labels"). The incumbent is applied to the plant however the solve ended. It
+becomes a label when its certified gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
 minimum-units fallback drives the plant and the step has no label.
 """
 
@@ -35,12 +38,13 @@ class LabelSettings:
 
     time_limit: float = 300.0  # s of wall clock per MILP: a backstop
     cpu_limit: float | None = 10.0  # s of CPU per MILP: the limit that decides (the same work however loaded)
-    mip_rel_gap: float = 1e-3
+    mip_rel_gap: float = 1e-3  # the relaxation shortcut's gap: a start this close to the relaxation is the label
     mip_abs_gap: float = 0.0  # objective units, capped per state (abs_gap; needs relaxation); 0 = off
     max_gap: float = 5e-3  # certified gap of a label
     start: str = "previous"  # MIP start: one of STARTS
     models: str = "models"  # the ensemble for start "ensemble"/"both"
     relaxation: bool = True  # certify the start by the LP relaxation first; the MILP only if that is not enough
+    milp_gap: float = 5e-3  # the MILP's mip_rel_gap (after the shortcut failed): the label gap, so it stops at a label
 
     def __post_init__(self):
         if self.start not in STARTS:
@@ -151,7 +155,7 @@ class CertifiedLabeller:
             if res is not None:
                 self.start_source += "+relaxation"
         if res is None:
-            res = solve_milp(self.network, state, st.time_limit, st.mip_rel_gap, self.threads, start,
+            res = solve_milp(self.network, state, st.time_limit, st.milp_gap, self.threads, start,
                              self.abs_gap(bound), st.cpu_limit)
         self.milp = res
         if res.integers is None or res.objective is None:  # no incumbent

@@ -58,3 +58,26 @@ def test_the_absolute_gap_never_loosens_a_label_past_the_label_gap(tiny):
     assert lab.abs_gap(float("-inf")) == 0.0
     assert lab.abs_gap(1e6) == 200.0  # large objectives: the setting itself
     assert lab.abs_gap(257.0) <= 5e-3 * 257.0  # tiny's objective: capped under the label gap
+
+
+def test_the_milp_stops_at_milp_gap_and_its_answer_stays_certified(tiny, monkeypatch):
+    """The MILP stage runs at ``milp_gap`` (the label gap by default), not at the shortcut's ``mip_rel_gap``."""
+    from service.learning import labeller
+    from service.learning.certificate import certify, verify
+
+    seen = []
+    real = labeller.solve_milp
+
+    def spy(network, state, time_limit, mip_rel_gap, *args, **kwargs):
+        seen.append(mip_rel_gap)
+        return real(network, state, time_limit, mip_rel_gap, *args, **kwargs)
+
+    monkeypatch.setattr(labeller, "solve_milp", spy)
+    state = plant_for(tiny, 4).state(10)
+    assert LabelSettings().milp_gap == LabelSettings().max_gap  # by default it stops at the first label
+    lab = CertifiedLabeller(tiny, LabelSettings(relaxation=False, milp_gap=0.02, max_gap=0.02))
+    out = lab(state)
+    cert = certify(lab.milp)
+    assert seen == [0.02]
+    assert out.source == "milp" and verify(tiny, state, lab.milp.integers, cert) == []
+    assert cert.gap <= 0.02 + 1e-9
