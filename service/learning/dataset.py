@@ -1,9 +1,9 @@
 """Closed-loop data acquisition (Alg. 1): certified-label episodes, one resumable shard per episode.
 
 A dataset directory holds ``dataset.json`` (case digest, settings, per-shard counts) and
-``episode_<seed>.npz`` shards. A shard of this format (``resched-dataset/2``) has one row per step:
+``episode_<seed>.npz`` shards. A shard of this format (``resched-dataset/3``) has one row per step:
 
-    full ``[S, D_full]``, reduced ``[S, D_red]`` float16      learning states (:mod:`service.learning.reduction`)
+    full ``[S, D_full]``, reduced ``[S, D_red]`` float32      learning states (:mod:`service.learning.reduction`)
     labels ``[S, M, K]`` int8                                the incumbent's classes (-1 without an incumbent)
     labelled ``[S]`` bool                                    certified gap <= ``max_gap`` when generated
     status ``[S]`` str, objective, bound ``[S]`` float64      the certificate (:mod:`service.learning.certificate`)
@@ -15,8 +15,10 @@ A dataset directory holds ``dataset.json`` (case digest, settings, per-shard cou
     forecast ``[]`` str                                      what the controller was told: realised or expected
     aborted ``[]`` str                                       why the episode stopped early ("" if it did not)
 
-Features are stored as float16 (relative error <= 5e-4, well inside what the min-max normalisation and the
-networks resolve; ``load_records`` returns float32). Shards of format ``resched-dataset/1`` (the committed
+Features are stored as float32, as the networks read them. Format ``resched-dataset/2`` stored them as
+float16 (relative rounding <= 5e-4), which overflows to inf past 65,504: the waiting count of an overloaded
+platform under a high demand multiplier passes that. Its shards still load, without the rows whose features
+are not finite (:data:`OVERFLOWED`). Shards of format ``resched-dataset/1`` (the committed
 ``datasets/beijing*``) load as legacy: their labelled rows are optimal solves at mip_rel_gap 1e-3 whose
 ``gap`` column is HiGHS' own certified gap, so the same gap filter applies to them.
 
@@ -51,7 +53,9 @@ from service.network.demand import draw_scaling
 from service.network.loader import load_case
 
 MANIFEST = "dataset.json"
-FORMAT = "resched-dataset/2"
+FORMAT = "resched-dataset/3"
+FEATURES = np.float32  # the dtype of stored learning states (float16 overflowed: see the module docstring)
+OVERFLOWED = ("resched-dataset/2",)  # float16 features: rows with an overflowed (inf) feature are dropped on load
 LEGACY = ("resched-dataset/1",)
 BIN = 20  # services per s0 bin of the manifest
 log = logging.getLogger("resched.dataset")
@@ -133,7 +137,7 @@ def run_episode(job: tuple) -> dict[str, np.ndarray]:
         return head
     full, red, lab, ok, status, obj, bound, gap, start, t, cpu, cost, s0, mult = zip(*rows)
     return head | {
-        "full": np.stack(full).astype(np.float16), "reduced": np.stack(red).astype(np.float16),
+        "full": np.stack(full).astype(FEATURES), "reduced": np.stack(red).astype(FEATURES),
         "labels": np.stack(lab).astype(np.int8), "labelled": np.array(ok), "status": np.array(status),
         "objective": np.array(obj, dtype=float), "bound": np.array(bound, dtype=float),
         "gap": np.array(gap, dtype=np.float32), "start": np.array(start), "solve_time": np.array(t, np.float32),
@@ -285,7 +289,8 @@ def _keep(z, max_gap: float | None) -> np.ndarray:
 def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
                  max_gap: float | None = None) -> dict[str, Any]:
     """The labelled records of one or more datasets: ``x [R, D]`` float32, ``y [R, M, K]``, ``episode [R]`` (seed),
-    ``s0 [R]``, ``gap [R]`` (certified, a fraction).
+    ``s0 [R]``, ``gap [R]`` (certified, a fraction), and ``overflowed``: the labels of format-2 shards left out
+    because a float16 feature overflowed.
 
     ``max_gap`` drops labels whose certified gap is larger (the training setting ``--max-gap``); None keeps
     every row labelled at generation. Legacy shards (format 1) hold optimal solves only, with HiGHS' gap.
@@ -297,17 +302,21 @@ def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
     dirs = [Path(directories)] if isinstance(directories, (str, Path)) else [Path(d) for d in directories]
     manifests = [json.loads((d / MANIFEST).read_text()) for d in dirs]
     for d, man in zip(dirs, manifests):
-        if man.get("format") not in (FORMAT, *LEGACY):
+        if man.get("format") not in (FORMAT, *OVERFLOWED, *LEGACY):
             raise ValueError(f"{d / MANIFEST}: format {man.get('format')!r}; this version reads {FORMAT!r} and the "
-                             f"legacy {LEGACY}")
+                             f"older {OVERFLOWED + LEGACY}")
     merged = _merge(dirs, manifests)
-    xs, ys, eps, s0s, gaps = [], [], [], [], []
+    xs, ys, eps, s0s, gaps, dropped = [], [], [], [], [], 0
     for d, man in zip(dirs, manifests):
         for name in sorted(man["shards"]):
             with np.load(d / name) as z:
                 if "labelled" not in z:
                     continue
                 keep = _keep(z, max_gap)
+                if man.get("format") in OVERFLOWED:  # both kinds, so that full and reduced keep the same records
+                    finite = np.isfinite(z["full"]).all(axis=1) & np.isfinite(z["reduced"]).all(axis=1)
+                    dropped += int((keep & ~finite).sum())
+                    keep = keep & finite
                 xs.append(z[kind][keep].astype(np.float32))
                 ys.append(z["labels"][keep])
                 s0s.append(z["s0"][keep])
@@ -317,7 +326,8 @@ def load_records(directories: Path | Sequence[Path], kind: str = "reduced",
         raise ValueError(f"{', '.join(map(str, dirs))}: no labelled records"
                          + (f" with a certified gap <= {100 * max_gap:g} %" if max_gap is not None else ""))
     return {"x": np.concatenate(xs), "y": np.concatenate(ys).astype(np.int64), "episode": np.concatenate(eps),
-            "s0": np.concatenate(s0s).astype(int), "gap": np.concatenate(gaps), "manifest": merged}
+            "s0": np.concatenate(s0s).astype(int), "gap": np.concatenate(gaps), "manifest": merged,
+            "overflowed": dropped}
 
 
 MEANING = ("case", "horizon", "segments", "segment_length")  # settings that change what a record is

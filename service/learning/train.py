@@ -113,7 +113,7 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
             "split": {k: v.tolist() for k, v in splits.items()},
             "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
             "dataset": {"path": _names(data), "hash": dataset_hash(man), "labelled": int(len(part)),
-                        "max_gap": max_gap, "gap_max_seen": float(np.max(rec["gap"])),
+                        "max_gap": max_gap, "gap_max_seen": float(np.max(rec["gap"])), "overflowed": rec["overflowed"],
                         "counts": man.get("counts", {})}}
     if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")

@@ -25,7 +25,7 @@ def test_stored_certificates_verify(tiny):
             TINY.forecast, on_step=lambda rec: states.append(rec.state), scaling=scaling)
     assert len(states) == len(shard["s0"]) > 0
     for k, state in enumerate(states):
-        assert np.allclose(state_vector(tiny, state, "full").astype(np.float16), shard["full"][k])
+        assert np.array_equal(state_vector(tiny, state, "full").astype(np.float32), shard["full"][k])
         cert = Certificate(SolveStatus(str(shard["status"][k])), float(shard["objective"][k]), float(shard["bound"][k]))
         assert cert.bound <= cert.objective and math.isclose(cert.gap, float(shard["gap"][k]), rel_tol=1e-5,
                                                                  abs_tol=1e-9)

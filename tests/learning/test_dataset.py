@@ -96,7 +96,7 @@ def test_shards_store_certificates_and_demand(tiny_data, tiny):
     z = _rows(tiny_data, 2)
     ok = z["labelled"]
     assert (z["bound"][ok] <= z["objective"][ok]).all() and (z["gap"][ok] <= TINY.max_gap).all()
-    assert z["full"].dtype == np.float16 and z["labels"].dtype == np.int8
+    assert z["full"].dtype == dataset.FEATURES and z["labels"].dtype == np.int8
     scaling = draw_scaling(tiny, 2, TINY.demand_low, TINY.demand_high, TINY.demand, TINY.demand_step)
     assert np.allclose(z["scaling_knots"], scaling.knots)
     assert str(z["forecast"]) == TINY.forecast
@@ -141,3 +141,40 @@ def test_the_command_generates_certified_randomised_data_with_a_log(tmp_path):
     assert man["settings"]["max_gap"] == 5e-3 and man["counts"]["labelled"] > 0
     log = (out / "generate.log").read_text()
     assert "episode_000001.npz: 3 steps" in log and "start previous" in log
+
+
+def test_stored_features_keep_an_overloaded_platform(beijing, beijing_state):
+    """Under a high demand multiplier a platform's waiting count passes 65,504, float16's largest finite value:
+    format 2 stored it as inf. The stored dtype must keep it."""
+    from dataclasses import replace as with_
+
+    from service.learning.reduction import state_vector
+
+    crowded = with_(beijing_state, lines=tuple(with_(ls, waiting=np.asarray(ls.waiting) + 70_000.0)
+                                               for ls in beijing_state.lines))
+    x = state_vector(beijing, crowded, "reduced")
+    assert x.max() > 65_504
+    stored = x.astype(dataset.FEATURES)
+    assert np.isfinite(stored).all() and np.array_equal(stored, x)
+
+
+def test_overflowed_rows_of_format_2_are_left_out(tiny_data, tmp_path):
+    """A format-2 shard loads without its rows whose float16 features overflowed, and says how many."""
+    import shutil
+
+    d = tmp_path / "f2"
+    shutil.copytree(tiny_data, d)
+    man = json.loads((d / dataset.MANIFEST).read_text())
+    man["format"] = "resched-dataset/2"
+    (d / dataset.MANIFEST).write_text(json.dumps(man))
+    before = load_records(tiny_data)
+    name = sorted(man["shards"])[0]
+    with np.load(d / name) as z:
+        arrays = {k: z[k] for k in z.files}
+    row = int(np.flatnonzero(arrays["labelled"])[0])
+    arrays["reduced"] = arrays["reduced"].astype(np.float16)
+    arrays["reduced"][row, 0] = np.inf
+    np.savez_compressed(d / name, **arrays)
+    after = load_records(d)
+    assert after["overflowed"] == 1 and len(after["x"]) == len(before["x"]) - 1
+    assert np.isfinite(after["x"]).all() and before["overflowed"] == 0
