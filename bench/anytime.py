@@ -162,7 +162,8 @@ def report(summary: dict) -> str:
     """The summary as a short markdown table (bench/results/anytime.md), written from the same figures."""
     ref = summary["reference"]
     lines = [f"# Anytime answers: polish off / on ({summary['case']}, {summary['states']} held-out states)", "",
-             f"`python -m bench.anytime` on {summary['machine']}; {summary['shared_machine']}. Budget "
+             f"`python -m bench.anytime` on {summary['machine']}, models {summary.get('models', '-')}; "
+             f"{summary['shared_machine']}. Budget "
              f"{summary['budget_s']:g} s. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
              f"{ref['optimal']} of {summary['states']} (the others: best known). Gap to optimum = (objective - "
              "reference) / reference; certified gap = (objective - bound) / objective; both in %.", "",
@@ -197,6 +198,7 @@ def main() -> int:
     ap.add_argument("--budget", type=float, default=10.0, help="the control budget (RESCHED_BUDGET_S)")
     ap.add_argument("--fresh", action="store_true", help="recompute the controller runs (the references stay cached)")
     ap.add_argument("--out", type=Path, default=RESULTS / "anytime.json")
+    ap.add_argument("--models", type=Path, default=REPO / "models", help="the ensemble to serve (default: the bundled one)")
     ap.add_argument("--machine-note", default="2 cores, other jobs running: latencies are upper bounds",
                     help="what else ran on the machine during the controller runs (written into the report)")
     args = ap.parse_args()
@@ -210,10 +212,10 @@ def main() -> int:
 
     from service.control.registry import load_predictor
 
-    predictor = load_predictor(REPO / "models", net)
+    predictor = load_predictor(args.models, net)
     torch.set_num_threads(1)  # as the service sets it (RESCHED_TORCH_THREADS)
     run_one(net, predictor, states[0][2], 0.0, args.budget)  # torch's first call is slow: not a measurement
-    runs_path = RESULTS / "anytime-runs.json"
+    runs_path = args.out.with_name(args.out.stem + "-runs.json")  # bench/results/anytime-runs.json by default
     runs = {} if args.fresh else load(runs_path)
     for ps in args.polish:
         for part, seed, state in states:
@@ -234,6 +236,7 @@ def main() -> int:
             rows.append(r | {"reference": ref["objective"], "reference_status": ref["status"],
                              "gap_to_optimum_pct": gap_pct(r["objective"], ref["objective"])})
     summary = {"case": args.case, "states": len(states), "budget_s": args.budget, "machine": platform.platform(),
+               "models": json.loads((args.models / "manifest.json").read_text())["version"],
                "shared_machine": args.machine_note,
                "reference": {"mip_rel_gap": 1e-4, "time_limit_s": args.reference_limit,
                              "optimal": sum(refs[str(s)]["status"] == "optimal" for _, s, _ in states),
