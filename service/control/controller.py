@@ -66,6 +66,7 @@ class ControlConfig:
     polish_s: float = 0.0  # cap of the MILP polish after an LP-checked answer (0 = off)
     polish_mip_gap: float = 1e-3  # the polish stops once it proves this relative gap
     polish_guard_s: float = 0.25  # a polish still running this long past its time limit is cancelled
+    polish_scan_share: float = 0.25  # share of the polish cap for LP-checking the other members first (0 = off)
     streams: int = 64  # dispatch streams whose warm starts are kept (LRU)
     tolerances: Tolerances = Tolerances()  # slack of the state validator's rules (RESCHED_STATE_TOLERANCE_*)
 
@@ -202,6 +203,10 @@ class Controller:
                 polished = Polish(PolishOutcome.SKIPPED, reason="warm-up")
             elif cfg.polish_s > 0 and source.startswith("network:"):
                 until = min(t0 + cfg.polish_s, deadline)
+                if not _certified(quality, cfg.polish_mip_gap):
+                    scan_until = min(until, clock() + cfg.polish_scan_share * cfg.polish_s)
+                    res, source = self._best_member(model, candidates, res, source, scan_until, attempts)
+                    quality = Quality(res.objective, quality.bound, quality.bound_source)  # the state's bound
                 res, source, quality, polished = self._polish(session, res, source, quality, until, attempts)
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
                 polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
@@ -295,16 +300,35 @@ class Controller:
                 out.append((rank, res, model))
         return out
 
+    def _best_member(self, model: HighsModel, candidates: list[Integers], res: MpcResult, source: str, until: float,
+                     attempts: list[Attempt]) -> tuple[MpcResult, str]:
+        """The cheapest LP-checked plan of the winner and the members ranked after it, checked in rank order on
+        the winner's model (warm) until ``until``.
+
+        The polish starts from this plan. Member 0's plan is not always the ensemble's best: on the late-afternoon
+        states of the anytime benchmark another member's was 0.77 -> 0.73 %, 2.8 -> 1.0 % and 3.6 -> 0.24 % above the
+        optimum, and HiGHS' polish improves on a start near its own neighbourhood far sooner (docs/service.md).
+        """
+        best, best_source = res, source
+        for rank in range(int(source.removeprefix("network:")) + 1, len(candidates)):
+            if self.clock() >= until:
+                break
+            other = self._attempt(model, f"network:{rank}", candidates[rank], max(until - self.clock(), 1e-3), attempts)
+            if (other.status.feasible and other.objective is not None and best.objective is not None
+                    and other.objective < best.objective):
+                best, best_source = other, f"network:{rank}"
+        return best, best_source
+
     def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, until: float,
                 attempts: list[Attempt]) -> tuple[MpcResult, str, Quality, Polish]:
         """The MILP from ``res`` until ``until`` (``polish_s`` after the call began, within the budget): the better
         answer and its quality. Counting the cap from the call's start, not from the learned plan, keeps the whole
         answer within ``polish_s`` plus the guard however long the learned plan took (a loaded machine)."""
         cfg, clock = self.config, self.clock
-        gap = quality.certified_gap_pct
-        if gap is not None and gap <= cfg.polish_mip_gap * 100:
+        if _certified(quality, cfg.polish_mip_gap):
             return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=(
-                f"the LP relaxation already certifies {gap:.3g} % <= the polish gap {cfg.polish_mip_gap * 100:.3g} %"))
+                f"the LP relaxation already certifies {quality.certified_gap_pct:.3g} % <= the polish gap "
+                f"{cfg.polish_mip_gap * 100:.3g} %"))
         left = until - clock() - RESERVE_S
         if left < MIN_POLISH_S:
             return res, source, quality, Polish(PolishOutcome.SKIPPED, reason=f"{max(left, 0.0):.3g} s left in the budget")
@@ -319,6 +343,12 @@ class Controller:
         # The bound is the state's, not the plan's: it carries over to the cheaper schedule (capped at its objective).
         bound = None if quality.bound is None else min(quality.bound, found.objective)
         return found, f"{source}+polish", Quality(found.objective, bound, quality.bound_source), done
+
+
+def _certified(quality: Quality, gap: float) -> bool:
+    """Whether ``quality`` is already proven within the relative ``gap``: no polish (nor member scan) can help."""
+    pct = quality.certified_gap_pct
+    return pct is not None and pct <= gap * 100
 
 
 def _basis_of(model: HighsModel):

@@ -218,3 +218,31 @@ def test_the_warm_up_is_not_polished(tiny, plant_state):
     ctl = Controller(tiny, FixedPredictor(tiny, [3]), ControlConfig(polish_s=5.0, polish_mip_gap=1e-9))
     res = ctl.decide(plant_state, record=False)
     assert res.source == "network:0" and res.polish.reason == "warm-up" and res.quality.bound is not None
+
+
+def test_the_polish_starts_from_the_cheapest_member_within_its_scan_share(tiny, plant_state, monkeypatch):
+    """Member 0's plan is dearer than member 2's (member 1's is infeasible): with a scan share the polish starts
+    from (and, if it finds nothing better, answers) member 2's; without one, from member 0's."""
+    from service.control import controller as ctl_module
+    from service.control.polish import Polish
+
+    starts = []
+
+    def no_better(problem, plan, *args, **kwargs):
+        starts.append(plan.objective)
+        return None, Polish(PolishOutcome.UNCHANGED, 0.0)
+
+    monkeypatch.setattr(ctl_module, "polish", no_better)
+    units = [3, 4, 2]  # 2 units is not the optimum (1 is), so the relaxation cannot certify it and the polish runs
+    costs = [solve_lp(tiny, plant_state, keep_order(tiny, 10, u)).objective for u in units]
+    assert costs[1] is None and costs[2] < costs[0]
+    cfg = ControlConfig(polish_s=5.0, polish_mip_gap=1e-9)
+    res = Controller(tiny, FixedPredictor(tiny, units), cfg).decide(plant_state)
+    assert res.source == "network:2" and res.objective == pytest.approx(costs[2], rel=1e-9)
+    assert starts == [pytest.approx(costs[2], rel=1e-9)]
+    assert res.quality.objective == res.objective and res.quality.bound <= res.objective
+    assert [a.source for a in res.attempts] == ["network:0", ctl_module.RELAXATION, "network:1", "network:2", POLISH]
+    starts.clear()
+    off = Controller(tiny, FixedPredictor(tiny, units), ControlConfig(polish_s=5.0, polish_mip_gap=1e-9,
+                                                                      polish_scan_share=0.0)).decide(plant_state)
+    assert off.source == "network:0" and starts == [pytest.approx(costs[0], rel=1e-9)]
