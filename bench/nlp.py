@@ -17,9 +17,9 @@ from pathlib import Path
 
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.nlp import solve_nlp
-from service.mpc.quadratic import nonlinear_objective
 from service.mpc.plant import Plant
 from service.mpc.problem import build_problem
+from service.mpc.quadratic import nonlinear_objective
 from service.mpc.solve import solve_lp, solve_milp
 from service.network.loader import load_case
 

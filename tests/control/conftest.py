@@ -3,9 +3,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.control.control_support import HORIZON
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
+from tests.control.control_support import HORIZON
 
 
 @pytest.fixture(scope="session")

@@ -3,13 +3,13 @@ import itertools
 import numpy as np
 import pytest
 
-from tests.control.control_support import HORIZON, FixedPredictor
-from service.control.controller import MILP, KEEP_ORDER, SHIFT, ControlConfig, Controller, ControlStatus
+from service.control.controller import KEEP_ORDER, MILP, SHIFT, ControlConfig, Controller, ControlStatus
 from service.control.predictor import EmptyEnsemble
 from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import solve_lp
+from tests.control.control_support import HORIZON, FixedPredictor
 
 INFEASIBLE_UNITS = 4  # 4 units on every service of the tiny case exhausts the depot
 

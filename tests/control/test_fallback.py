@@ -1,9 +1,9 @@
 import numpy as np
 
-from tests.control.control_support import HORIZON
 from service.control.fallback import initial_plan, shifted_plan
 from service.mpc.heuristics import keep_order
 from service.mpc.state import Integers
+from tests.control.control_support import HORIZON
 
 
 def test_shift_moves_every_service_up_and_copies_the_last(tiny):

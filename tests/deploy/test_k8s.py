@@ -269,5 +269,5 @@ def test_kustomize_build():
 def test_schemas():
     """Strict validation against the Kubernetes OpenAPI schemas (optional: pip install kubernetes-validate)."""
     kv = pytest.importorskip("kubernetes_validate", reason="kubernetes-validate not installed: schemas not checked")
-    for name, doc in MANIFESTS:
+    for _name, doc in MANIFESTS:
         kv.validate(doc, "1.30.0", strict=True)

@@ -11,7 +11,15 @@ import time
 import pytest
 
 from tests.deploy.contract import (
-    EXPOSED, GRAFANA, OUTCOMES, PROMETHEUS, SOURCE, STAGES, grafana_to_promql, load_yaml_documents, metric_names,
+    EXPOSED,
+    GRAFANA,
+    OUTCOMES,
+    PROMETHEUS,
+    SOURCE,
+    STAGES,
+    grafana_to_promql,
+    load_yaml_documents,
+    metric_names,
 )
 
 DASHBOARD = GRAFANA / "dashboards" / "resched.json"

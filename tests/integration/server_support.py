@@ -28,7 +28,7 @@ class Server:
         self.log = log
         self.proc: subprocess.Popen | None = None
 
-    def start(self, timeout: float = 60.0) -> "Server":
+    def start(self, timeout: float = 60.0) -> Server:
         fh = open(self.log, "ab")
         self.proc = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--log-level", "warning"],
                                      cwd=REPO, env=self.env, stdout=fh, stderr=subprocess.STDOUT)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
-from tests.integration.server_support import REPO, Server, check_schedule
 from service.api.codec import TIME_DECIMALS, decision_from_body, state_to_body
 from service.mpc.checker import check_plant
 from service.mpc.episode import EpisodeSpec, applied_cost, scenario
 from service.mpc.plant import Plant
 from service.network.loader import load_case
+from tests.integration.server_support import REPO, Server, check_schedule
 
 HORIZON = 10
 APPLIED_TOL = 1e-5 + 10.0 ** -TIME_DECIMALS  # the checker's slack on a plant that applied the API's rounded times

@@ -9,9 +9,9 @@ import torch
 from service.control.closed_loop import closed_loop_controller
 from service.errors import EnsembleError
 from service.learning.ensemble import load_ensemble
+from service.learning.labels import check
 from service.learning.manifest import verify
 from service.learning.selection import select
-from service.learning.labels import check
 from service.learning.train import GRIDS, sweep
 from service.mpc.episode import EpisodeSpec, episode
 from tests.conftest import plant_for
@@ -110,8 +110,8 @@ def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
 
 def test_networks_on_the_full_state(tiny_data, tiny, tmp_path):
     """Method (V): the same sweep reads the full state; the in-memory ensemble predicts valid plans with it."""
-    from service.learning.selection import runs_ensemble
     from service.learning.reduction import dimension
+    from service.learning.selection import runs_ensemble
 
     out = tmp_path / "full"
     runs = sweep(tiny_data, GRIDS / "tiny.yaml", out, progress=False, state="full")

@@ -8,7 +8,7 @@ import pytest
 from service.errors import StateError
 from service.mpc.checker import check_window
 from service.mpc.solve import solve_milp
-from service.mpc.validation import Violation, check_state, validate_state
+from service.mpc.validation import check_state, validate_state
 from tests.conftest import plant_for
 
 

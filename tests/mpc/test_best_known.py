@@ -14,8 +14,8 @@ pytest.importorskip("casadi", reason="casadi not installed (pip install '.[nlp]'
 from service.mpc.best_known import Candidate, best_known_controller, best_of, minlp_controller
 from service.mpc.highs import HighsModel
 from service.mpc.nlp import HIGHS_TOL, solve_nlp, violation
-from service.mpc.quadratic import nonlinear_objective
 from service.mpc.problem import build_problem
+from service.mpc.quadratic import nonlinear_objective
 
 H = 8
 

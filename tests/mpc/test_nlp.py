@@ -84,8 +84,8 @@ def test_projection_of_a_point_just_outside_the_rows_meets_highs_tolerance(tiny,
     result meets HiGHS's 1e-7, passes the independent checker, and costs no more than the point it came from
     plus what the move itself costs."""
     from service.mpc.nlp import HIGHS_TOL, project, time_columns, violation
-    from service.mpc.quadratic import nonlinear_objective
     from service.mpc.problem import build_problem
+    from service.mpc.quadratic import nonlinear_objective
 
     state = plant_for(tiny, seed).state(H)
     ints = solve_milp(tiny, state).integers
