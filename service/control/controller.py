@@ -305,9 +305,10 @@ class Controller:
         """The cheapest LP-checked plan of the winner and the members ranked after it, checked in rank order on
         the winner's model (warm) until ``until``.
 
-        The polish starts from this plan. Member 0's plan is not always the ensemble's best: on the late-afternoon
-        states of the anytime benchmark another member's was 0.77 -> 0.73 %, 2.8 -> 1.0 % and 3.6 -> 0.24 % above the
-        optimum, and HiGHS' polish improves on a start near its own neighbourhood far sooner (docs/service.md).
+        The polish starts from this plan. The first feasible member's plan is not always the ensemble's best: on
+        three late-afternoon states of the anytime benchmark another member's was 0.73 % instead of 0.77 %, 1.0 %
+        instead of 2.8 % and 0.24 % instead of 3.6 % above the optimum, and the polish could not close that gap
+        within 5 s from either (docs/service.md).
         """
         best, best_source = res, source
         for rank in range(int(source.removeprefix("network:")) + 1, len(candidates)):

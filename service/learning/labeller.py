@@ -8,8 +8,8 @@ fraction of a second. Otherwise the MILP runs from the start with a CPU-time lim
 backstop) and stops at ``milp_gap``, by default the label gap itself: a slow state stops at its first
 certificate good enough for a label instead of spending its whole limit on the last tenth of a per cent
 (docs/learning.md, "Certified labels"). The incumbent is applied to the plant however the solve ended. It
-becomes a label when its certified gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
-minimum-units fallback drives the plant and the step has no label.
+becomes a label when its certified gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the
+MILP finds no incumbent, the minimum-units fallback drives the plant and the step has no label.
 """
 
 from __future__ import annotations
