@@ -307,8 +307,9 @@ class Controller:
 
         The polish starts from this plan. The first feasible member's plan is not always the ensemble's best: on
         three late-afternoon states of the anytime benchmark another member's was 0.73 % instead of 0.77 %, 1.0 %
-        instead of 2.8 % and 0.24 % instead of 3.6 % above the optimum, and the polish could not close that gap
-        within 5 s from either (docs/service.md).
+        instead of 2.8 % and 0.24 % instead of 3.6 % above the optimum. With the scan, the afternoon's mean gap after a
+        5 s polish fell from 0.40 % to 0.25 % and its max from 2.8 % to 1.0 %, though from a better start HiGHS does
+        not always find what it found from a worse one (docs/service.md).
         """
         best, best_source = res, source
         for rank in range(int(source.removeprefix("network:")) + 1, len(candidates)):
