@@ -114,12 +114,28 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
             "records": {k: int((part == i).sum()) for i, k in enumerate(("train", "val", "test"))},
             "dataset": {"path": _names(data), "hash": dataset_hash(man), "labelled": int(len(part)),
                         "max_gap": max_gap, "gap_max_seen": float(np.max(rec["gap"])), "overflowed": rec["overflowed"],
-                        "counts": man.get("counts", {})}}
+                        "demand": demand_ranges(man, _names(data)), "counts": man.get("counts", {})}}
     if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
     return info
+
+
+def demand_ranges(manifest: dict, name: str) -> list[dict]:
+    """Per dataset: its demand setting and multiplier range (legacy datasets predate them: nominal, 1-1).
+
+    The models' manifest carries this, so that an evaluation can tell demand inside the trained range from
+    demand at or past its edge."""
+    settings = manifest.get("settings", {})
+    sources = settings.get("sources") or [{"path": name, "settings": settings}]
+    out = []
+    for src in sources:
+        st = src["settings"]
+        nominal = st.get("demand", "nominal") == "nominal"
+        out.append({"path": src["path"], "demand": st.get("demand", "nominal"),
+                    "range": [1.0, 1.0] if nominal else [st["demand_low"], st["demand_high"]]})
+    return out
 
 
 def _names(data: Path | Sequence[Path]) -> str:

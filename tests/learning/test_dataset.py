@@ -178,3 +178,17 @@ def test_overflowed_rows_of_format_2_are_left_out(tiny_data, tmp_path):
     after = load_records(d)
     assert after["overflowed"] == 1 and len(after["x"]) == len(before["x"]) - 1
     assert np.isfinite(after["x"]).all() and before["overflowed"] == 0
+
+
+def test_the_trained_demand_ranges_name_every_dataset(tmp_path, tiny_data):
+    """Legacy and nominal datasets train on the expected profile (1-1); randomised ones on their range."""
+    from service.learning.train import demand_ranges
+
+    nominal = tmp_path / "nominal"
+    generate(nominal, replace(TINY, demand="nominal"), episodes=1, seed=200, progress=False)
+    man = load_records([tiny_data, nominal])["manifest"]
+    assert demand_ranges(man, "both") == [
+        {"path": str(tiny_data), "demand": TINY.demand, "range": [TINY.demand_low, TINY.demand_high]},
+        {"path": str(nominal), "demand": "nominal", "range": [1.0, 1.0]}]
+    legacy = {"settings": {"case": "tiny"}}  # a format-1 manifest has no demand settings
+    assert demand_ranges(legacy, "old") == [{"path": "old", "demand": "nominal", "range": [1.0, 1.0]}]

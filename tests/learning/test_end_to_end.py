@@ -15,6 +15,7 @@ from service.learning.selection import select
 from service.learning.train import GRIDS, sweep
 from service.mpc.episode import EpisodeSpec, episode
 from tests.conftest import plant_for
+from tests.learning.conftest import TINY
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +41,8 @@ def test_manifest_orders_networks_and_records_provenance(models, tiny):
     gaps = [n["scores"]["mean_gap"] for n in man["networks"]]
     assert gaps == sorted(gaps)
     assert man["dataset"]["hash"] and man["held_out"]["episodes"] == 1 and len(man["normaliser"]["lo"]) == 44
+    assert [d["demand"] for d in man["dataset"]["demand"]] == [TINY.demand]  # what demand it was trained on
+    assert man["dataset"]["demand"][0]["range"] == [TINY.demand_low, TINY.demand_high]
     assert verify(models) == []
 
 
