@@ -9,6 +9,7 @@ from pathlib import Path
 
 from service.evaluation.methods import BENCHMARKS  # plain data: no offline extra needed to register
 from service.learning.parallel import BACKENDS, make_executor
+from service.network.demand import SCALINGS
 from service.network.loader import load_case
 
 REPO_MODELS = Path(__file__).resolve().parents[2] / "models"
@@ -17,10 +18,18 @@ REPO_MODELS = Path(__file__).resolve().parents[2] / "models"
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="compare the controllers with the MILP benchmark in closed loop")
     p.add_argument("--case", default="beijing")
-    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--episodes", type=int, default=10, help="episodes (per s0 bin with --s0-bins)")
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--seed", type=int, default=500_000, help="first episode seed (disjoint from training seeds)")
     p.add_argument("--horizon", type=int, default=40)
+    p.add_argument("--s0-bins", default=None, type=_bins,
+                   help="parts of the day as start-window bins LO:HI,... (e.g. 30:60,60:100,100:140,140:170): "
+                        "--episodes episodes starting in each, the first seeds from --seed on")
+    p.add_argument("--demand", choices=SCALINGS, default="nominal",
+                   help="per-line demand multipliers of plant and forecast (drawn per seed): nominal, constant, varying")
+    p.add_argument("--demand-range", nargs=2, type=float, default=(1.0, 1.0), metavar=("LOW", "HIGH"),
+                   help="multiplier range of --demand constant/varying (e.g. 0.6 1.6 inside the training range, "
+                        "1.6 1.8 past its edge)")
     p.add_argument("--models", default=str(REPO_MODELS), help="ensemble on the reduced state (VI, VII)")
     p.add_argument("--full-models", default=None, help="ensemble trained on the full state (IV, V)")
     p.add_argument("--methods", default="I,II,III,IV,V,VI,VII,VII-topk,VII-forecast")
@@ -44,11 +53,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _bins(text: str) -> list[tuple[int, int]]:
+    try:
+        bins = [(int(lo), int(hi)) for lo, hi in (b.split(":") for b in text.split(","))]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad value {text!r} (expected LO:HI,... e.g. 30:60,60:100)") from None
+    if any(lo >= hi for lo, hi in bins):
+        raise argparse.ArgumentTypeError(f"bad value {text!r}: every bin needs LO < HI")
+    return bins
+
+
 def run(args: argparse.Namespace) -> int:
     # The offline extra (matplotlib, tqdm) is imported here, not at registration, so `resched serve` runs without it.
     from service.evaluation.methods import default_methods
     from service.evaluation.report import write_report
-    from service.evaluation.run import collect, evaluate
+    from service.evaluation.run import Demand, collect, evaluate, seeds_by_bin
     from service.evaluation.scaling import scaling
     from service.evaluation.scaling_report import write_scaling
 
@@ -78,19 +97,28 @@ def run(args: argparse.Namespace) -> int:
     for m in methods:
         if m.unavailable():
             print(f"not run: {m.label}: {m.unavailable()}")
-    seeds = list(range(args.seed, args.seed + args.episodes))
+    if args.s0_bins:
+        seeds = seeds_by_bin(load_case(args.case), args.seed, args.episodes, args.s0_bins)
+    else:
+        seeds = list(range(args.seed, args.seed + args.episodes))
+    try:
+        demand = Demand(args.demand, *args.demand_range)
+    except ValueError as exc:
+        raise SystemExit(f"--demand/--demand-range: {exc}") from None
     if args.report_only:
         results = collect(args.out, methods, seeds, partial=True)
         if "I" not in results:
             raise SystemExit(f"--report-only: no run of (I) under {args.out}/runs")
     else:
         results = evaluate(args.case, methods, seeds, args.steps, args.horizon, args.out,
-                           make_executor(args.backend, args.workers, args.address))
+                           make_executor(args.backend, args.workers, args.address), demand=demand)
     if not with_reference:  # methods run on their own (e.g. beside a long (I) run in another process)
         print(f"runs written under {args.out}/runs; no report without (I): rerun with I in --methods "
               "(add --report-only to run nothing)")
         return 0
-    scale = {"case": args.case, "episodes": args.episodes, "steps per episode": args.steps,
+    scale = {"case": args.case, "episodes": len(seeds), "steps per episode": args.steps,
+             **({"s0 bins": [f"{lo}-{hi - 1}" for lo, hi in args.s0_bins]} if args.s0_bins else {}),
+             "demand": f"{demand.mode} {demand.low:g}-{demand.high:g}" if demand.mode != "nominal" else "nominal",
              "steps run": sum(len(r["steps"]) for r in results["I"]), "horizon": args.horizon,
              "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,
              **({"benchmark MINLP limit s": args.benchmark_minlp_limit} if args.benchmark == "best-known" else {}),

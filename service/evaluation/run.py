@@ -1,7 +1,9 @@
 """Every method on the same closed-loop episodes, one resumable job per (method, episode).
 
 Episodes are drawn by seed (``EpisodeSpec.draw``): the same start state, depot stocks and demand
-realisation for every method. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it. While a
+realisation for every method. :func:`seeds_by_bin` picks the seeds whose start falls in given s0 bins (parts of
+the day), and a :class:`Demand` scales the expected rates of plant and forecast alike, per line and seed
+(``network.demand.draw_scaling``): nominal, or multipliers inside or at the edge of a training range. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it. While a
 job runs, its steps so far are in ``DIR/runs/<key>-<seed>.partial.json`` (rewritten after every step), so a
 run stopped before an episode ends still has its steps: ``collect(..., partial=True)`` reports them.
 """
@@ -9,7 +11,7 @@ run stopped before an episode ends still has its steps: ``collect(..., partial=T
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from tqdm import tqdm
@@ -17,7 +19,50 @@ from tqdm import tqdm
 from service.evaluation.methods import Method
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, episode
+from service.network.case import Network
+from service.network.demand import SCALINGS, draw_scaling
 from service.network.loader import load_case
+
+
+@dataclass(frozen=True)
+class Demand:
+    """The demand an evaluation runs under: ``mode`` (one of ``SCALINGS``) with multipliers in ``[low, high]``."""
+
+    mode: str = "nominal"
+    low: float = 1.0
+    high: float = 1.0
+    step: int = 40  # services between the knots of a varying multiplier
+
+    def __post_init__(self):
+        if self.mode not in SCALINGS:
+            raise ValueError(f"demand: bad value {self.mode!r} (expected one of {SCALINGS})")
+        if not 0 < self.low <= self.high:
+            raise ValueError(f"demand range: bad value [{self.low}, {self.high}] (expected 0 < low <= high)")
+
+    def scaling(self, network: Network, seed: int):
+        return None if self.mode == "nominal" else draw_scaling(network, seed, self.low, self.high, self.mode,
+                                                                self.step)
+
+
+def seeds_by_bin(network: Network, first: int, per_bin: int, bins: list[tuple[int, int]]) -> list[int]:
+    """``per_bin`` episode seeds from ``first`` on whose start s0 lies in each ``[lo, hi)`` bin, bin by bin.
+
+    Episodes start anywhere in the day, so held-out episodes of a part of the day are found by drawing seeds in
+    order and keeping those that fall in it (a pure function of the arguments: every method and rerun gets the
+    same seeds)."""
+    if per_bin < 1 or not bins or any(lo >= hi for lo, hi in bins):
+        raise ValueError(f"s0 bins: bad value {bins} with {per_bin} episodes each (expected lo < hi, >= 1 episode)")
+    found: dict[tuple[int, int], list[int]] = {b: [] for b in bins}
+    seed = first
+    while any(len(v) < per_bin for v in found.values()):
+        if seed - first > 1000 * per_bin * len(bins):
+            raise ValueError(f"s0 bins {bins}: no episode starts in {[b for b, v in found.items() if len(v) < per_bin]}")
+        s0 = EpisodeSpec.draw(network, seed).s0
+        for (lo, hi), v in found.items():
+            if lo <= s0 < hi and len(v) < per_bin:
+                v.append(seed)
+        seed += 1
+    return [s for b in bins for s in found[b]]
 
 
 def episode_job(job: tuple) -> dict:
@@ -28,6 +73,7 @@ def episode_job(job: tuple) -> dict:
     """
     method_dict, case, seed, steps, horizon, *rest = job
     partial = Path(rest[0]) if rest and rest[0] else None
+    demand = Demand(**rest[1]) if len(rest) > 1 else Demand()
     method = Method(**method_dict)
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
@@ -36,17 +82,20 @@ def episode_job(job: tuple) -> dict:
     def on_step(rec):
         records.append(rec)
         if partial is not None:
-            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped", None)))
+            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped", None,
+                                                  demand)))
 
-    ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step)
+    ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step,
+                 scaling=demand.scaling(net, seed))
     stopped = ep.stopped
     return _result(method, spec, ep.steps, None if stopped is None else stopped.reason,
-                   None if stopped is None else stopped.status.value)
+                   None if stopped is None else stopped.status.value, demand)
 
 
-def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None, status: str | None) -> dict:
+def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None, status: str | None,
+            demand: Demand) -> dict:
     return {
-        "method": method.key, "label": method.label, "seed": spec.seed, "s0": spec.s0,
+        "method": method.key, "label": method.label, "seed": spec.seed, "s0": spec.s0, "demand": asdict(demand),
         "cost": float(sum(s.stage_cost for s in records)), "aborted": aborted, "aborted_status": status,
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
                    "source": s.outcome.source, "status": s.result.status.value,
@@ -74,18 +123,24 @@ def collect(out: Path, methods: list[Method], seeds: list[int], partial: bool = 
 
 
 def evaluate(case: str, methods: list[Method], seeds: list[int], steps: int, horizon: int, out: Path,
-             executor: Executor | None = None, progress: bool = True) -> dict[str, list[dict]]:
-    """Run (or resume) every available method on every seed; returns results per method key."""
+             executor: Executor | None = None, progress: bool = True, demand: Demand = Demand()) -> dict[str, list[dict]]:
+    """Run (or resume) every available method on every seed under ``demand``; returns results per method key."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     runnable = [m for m in methods if m.unavailable() is None]
     for m in runnable:  # a resumed directory must hold the same definition of each method, (I) above all
         for s in seeds:
             path = _path(out, m.key, s)
-            if path.exists() and json.loads(path.read_text()).get("label", m.label) != m.label:
+            if not path.exists():
+                continue
+            done = json.loads(path.read_text())
+            if done.get("label", m.label) != m.label:
                 raise ValueError(f"{path}: a run of another definition of {m.key} "
-                                 f"({json.loads(path.read_text())['label']!r}, not {m.label!r}); use another --out")
-    jobs = [(asdict(m), case, s, steps, horizon, str(_path(out, m.key, s, partial=True)))
+                                 f"({done['label']!r}, not {m.label!r}); use another --out")
+            if done.get("demand", asdict(Demand())) != asdict(demand):
+                raise ValueError(f"{path}: a run under demand {done.get('demand')}, not {asdict(demand)}; "
+                                 f"use another --out")
+    jobs = [(asdict(m), case, s, steps, horizon, str(_path(out, m.key, s, partial=True)), asdict(demand))
             for m in runnable for s in seeds if not _path(out, m.key, s).exists()]
     bar = tqdm(total=len(jobs), desc="evaluation", unit="episode", disable=not progress)
     for _, result in (executor or LocalExecutor(1)).run(episode_job, jobs):

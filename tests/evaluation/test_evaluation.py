@@ -139,7 +139,7 @@ def test_an_unfinished_episode_keeps_its_steps_in_a_partial_file(tiny, tmp_path,
 
     real = run.episode
 
-    def stopped_after_two(network, controller, spec, steps, horizon, forecast, on_step):
+    def stopped_after_two(network, controller, spec, steps, horizon, forecast, on_step, scaling=None):
         calls = []
 
         def step(rec):
@@ -148,7 +148,7 @@ def test_an_unfinished_episode_keeps_its_steps_in_a_partial_file(tiny, tmp_path,
             if len(calls) == 2:
                 raise KeyboardInterrupt  # the run is stopped from outside, not by the controller
 
-        return real(network, controller, spec, steps, horizon, forecast, on_step=step)
+        return real(network, controller, spec, steps, horizon, forecast, on_step=step, scaling=scaling)
 
     monkeypatch.setattr(run, "episode", stopped_after_two)
     method = Method("III", "(III) MILP", "milp", 60.0, 1e-2)
@@ -194,3 +194,34 @@ def test_an_episode_without_a_schedule_is_kept_and_reported(tiny, tmp_path, monk
     assert "III, episode 1: no schedule at s0=" in text
     stats = json.loads((tmp_path / "results.json").read_text())
     assert stats["III"]["steps"] == 4 and np.isnan(stats["III"]["gap_episode"]["mean"])
+
+
+def test_seeds_by_bin_start_in_their_part_of_the_day(tiny):
+    from service.evaluation.run import seeds_by_bin
+
+    bins = [(0, 20), (20, 200)]
+    seeds = seeds_by_bin(tiny, 1000, 2, bins)
+    assert len(seeds) == 4 and seeds == seeds_by_bin(tiny, 1000, 2, bins)  # a pure function of its arguments
+    s0 = [EpisodeSpec.draw(tiny, s).s0 for s in seeds]
+    assert all(0 <= x < 20 for x in s0[:2]) and all(20 <= x < 200 for x in s0[2:])
+    with pytest.raises(ValueError, match="no episode starts in"):
+        seeds_by_bin(tiny, 1000, 1, [(100_000, 100_001)])
+    with pytest.raises(ValueError, match="s0 bins: bad value"):
+        seeds_by_bin(tiny, 1000, 1, [(5, 5)])
+
+
+def test_an_evaluation_under_scaled_demand_scales_plant_and_forecast(tiny, tmp_path):
+    """The same seed under twice the demand serves more passengers: the realised cost moves, and the run records
+    the demand so that a resumed run under another demand is refused."""
+    from service.evaluation.run import Demand
+
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4)]
+    nominal = evaluate("tiny", methods, [1], steps=2, horizon=8, out=tmp_path / "n", progress=False)
+    double = evaluate("tiny", methods, [1], steps=2, horizon=8, out=tmp_path / "d", progress=False,
+                      demand=Demand("constant", 2.0, 2.0))
+    assert nominal["I"][0]["demand"]["mode"] == "nominal" and double["I"][0]["demand"]["low"] == 2.0
+    assert double["I"][0]["cost"] != pytest.approx(nominal["I"][0]["cost"], rel=1e-6)
+    with pytest.raises(ValueError, match="a run under demand"):
+        evaluate("tiny", methods, [1], steps=2, horizon=8, out=tmp_path / "d", progress=False)
+    with pytest.raises(ValueError, match="demand: bad value"):
+        Demand("double")
