@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
              "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,
              **({"benchmark MINLP limit s": args.benchmark_minlp_limit} if args.benchmark == "best-known" else {}),
              **({"MINLP (II) limit s": args.minlp_limit} if "II" in wanted else {}), "machine": machine}
-    path = write_report(results, methods, args.out, scale)
+    path = write_report(results, methods, args.out, scale, args.s0_bins)
     print(path.read_text())
     (args.out / "scale.json").write_text(json.dumps(scale, indent=1))
     return 0

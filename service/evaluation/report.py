@@ -52,6 +52,38 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     return out
 
 
+def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[dict]]:
+    """The steps whose window start s0 lies in ``[lo, hi)``, each run's cost the sum of those steps.
+
+    The same step of the same episode has the same s0 for every method (each step applies one service), so the
+    steps kept of a method and of (I) still pair up."""
+    out: dict[str, list[dict]] = {}
+    for key, runs in results.items():
+        for r in runs:
+            steps = [st for st in r["steps"] if lo <= st["s0"] < hi]
+            if steps:
+                out.setdefault(key, []).append(r | {"steps": steps, "cost": sum(st["stage_cost"] for st in steps)})
+    return out
+
+
+def bin_table(results: dict[str, list[dict]], methods: list[Method], bins: list[tuple[int, int]]) -> str:
+    """Per part of the day (s0 bin): steps, per-step gap to (I), feasibility before fallback and CPU per step."""
+    lines = ["| s0 bin | method | steps | gap mean % | gap max % | feasible before fallback | CPU mean s |",
+             "|---|---|---|---|---|---|---|"]
+    for lo, hi in bins:
+        part = in_bin(results, lo, hi)
+        if REFERENCE not in part:
+            lines.append(f"| {lo}-{hi - 1} | – | 0 | | | | |")
+            continue
+        stats = statistics(part)
+        for m in methods:
+            if m.key in stats:
+                st, g = stats[m.key], stats[m.key]["gap_step"]
+                lines.append(f"| {lo}-{hi - 1} | {m.key} | {st['steps']} | {g['mean']:.2f} | {g['max']:.2f} | "
+                             f"{100 * st['feasible_before_fallback']:.1f} % | {st['time']['mean']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def _summary(xs) -> dict:
     a = np.asarray(xs, float)
     if a.size == 0:
@@ -117,7 +149,10 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def write_report(results: dict[str, list[dict]], methods: list[Method], out: Path, scale: dict) -> Path:
+def write_report(results: dict[str, list[dict]], methods: list[Method], out: Path, scale: dict,
+                 bins: list[tuple[int, int]] | None = None) -> Path:
+    """``report.md``, ``results.json`` and the plots; with ``bins`` also the figures per part of the day (by each
+    step's window start s0, not the episode's)."""
     stats = statistics(results)
     out = Path(out)
     plots(stats, results, out)
@@ -141,6 +176,9 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
     for k, s in stats.items():
         g = s["gap_episode"]
         lines.append(f"- {k}: mean {g['mean']:.2f} %, max {g['max']:.2f} %, std {g['std']:.2f} %")
+    if bins:
+        lines += ["", "By part of the day (each step by its window start s0; gaps per step against (I)):", "",
+                  bin_table(results, methods, bins)]
     lines += ["", "![gap](gap_distribution.png) ![time](cpu_time.png) ![cost](episode_cost.png)", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))

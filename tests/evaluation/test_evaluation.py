@@ -225,3 +225,21 @@ def test_an_evaluation_under_scaled_demand_scales_plant_and_forecast(tiny, tmp_p
         evaluate("tiny", methods, [1], steps=2, horizon=8, out=tmp_path / "d", progress=False)
     with pytest.raises(ValueError, match="demand: bad value"):
         Demand("double")
+
+
+def test_the_report_gives_each_part_of_the_day_its_own_rows(tiny, tmp_path):
+    """Steps are grouped by their own window start; a bin's figures are those of its steps only."""
+    from service.evaluation.report import in_bin
+
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), Method("III", "(III) MILP", "milp", 60.0, 1e-2)]
+    results = evaluate("tiny", methods, [1, 2], steps=3, horizon=8, out=tmp_path, progress=False)
+    s0s = sorted({st["s0"] for r in results["I"] for st in r["steps"]})
+    cut = s0s[len(s0s) // 2]
+    bins = [(0, cut), (cut, 10_000)]
+    low, high = in_bin(results, *bins[0]), in_bin(results, *bins[1])
+    for key in ("I", "III"):
+        n = sum(len(r["steps"]) for r in results[key])
+        assert sum(len(r["steps"]) for r in low.get(key, [])) + sum(len(r["steps"]) for r in high[key]) == n
+        assert all(st["s0"] >= cut for r in high[key] for st in r["steps"])
+    text = write_report(results, methods, tmp_path, {"case": "tiny"}, bins).read_text()
+    assert "By part of the day" in text and f"| {cut}-9999 | III |" in text
