@@ -205,7 +205,8 @@ class Controller:
                 until = min(t0 + cfg.polish_s, deadline)
                 if not _certified(quality, cfg.polish_mip_gap):
                     scan_until = min(until, clock() + cfg.polish_scan_share * cfg.polish_s)
-                    res, source = self._best_member(model, candidates, res, source, scan_until, attempts)
+                    res, source, scanned = self._best_member(model, candidates, res, source, scan_until, attempts)
+                    tried += scanned  # provenance counts every member the LP checked
                     quality = Quality(res.objective, quality.bound, quality.bound_source)  # the state's bound
                 res, source, quality, polished = self._polish(session, res, source, quality, until, attempts)
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
@@ -301,9 +302,9 @@ class Controller:
         return out
 
     def _best_member(self, model: HighsModel, candidates: list[Integers], res: MpcResult, source: str, until: float,
-                     attempts: list[Attempt]) -> tuple[MpcResult, str]:
+                     attempts: list[Attempt]) -> tuple[MpcResult, str, int]:
         """The cheapest LP-checked plan of the winner and the members ranked after it, checked in rank order on
-        the winner's model (warm) until ``until``.
+        the winner's model (warm) until ``until``; and how many members were checked.
 
         The polish starts from this plan. The first feasible member's plan is not always the ensemble's best: on
         three late-afternoon states of the anytime benchmark another member's was 0.73 % instead of 0.77 %, 1.0 %
@@ -311,15 +312,16 @@ class Controller:
         5 s polish fell from 0.40 % to 0.25 % and its max from 2.8 % to 1.0 %, though from a better start HiGHS does
         not always find what it found from a worse one (docs/service.md).
         """
-        best, best_source = res, source
+        best, best_source, checked = res, source, 0
         for rank in range(int(source.removeprefix("network:")) + 1, len(candidates)):
             if self.clock() >= until:
                 break
+            checked += 1
             other = self._attempt(model, f"network:{rank}", candidates[rank], max(until - self.clock(), 1e-3), attempts)
             if (other.status.feasible and other.objective is not None and best.objective is not None
                     and other.objective < best.objective):
                 best, best_source = other, f"network:{rank}"
-        return best, best_source
+        return best, best_source, checked
 
     def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, until: float,
                 attempts: list[Attempt]) -> tuple[MpcResult, str, Quality, Polish]:

@@ -242,6 +242,7 @@ def test_the_polish_starts_from_the_cheapest_member_within_its_scan_share(tiny, 
     assert starts == [pytest.approx(costs[2], rel=1e-9)]
     assert res.quality.objective == res.objective and res.quality.bound <= res.objective
     assert [a.source for a in res.attempts] == ["network:0", ctl_module.RELAXATION, "network:1", "network:2", POLISH]
+    assert res.networks_tried == 3  # the scanned members count
     starts.clear()
     off = Controller(tiny, FixedPredictor(tiny, units), ControlConfig(polish_s=5.0, polish_mip_gap=1e-9,
                                                                       polish_scan_share=0.0)).decide(plant_state)
