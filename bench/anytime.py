@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from service.control.controller import ControlConfig, Controller
+from service.evaluation.run import seeds_by_bin
 from service.mpc.episode import EpisodeSpec, scenario
 from service.mpc.plant import Plant
 from service.mpc.solve import solve_milp
@@ -44,23 +45,14 @@ SEED0 = 900_000
 PARTS = (("morning", 30, 77), ("midday", 77, 124), ("afternoon", 124, 170))
 
 
-def part_of(s0: int) -> str | None:
-    return next((name for name, lo, hi in PARTS if lo <= s0 < hi), None)
-
-
 def held_out_states(net: Network, per_part: int, horizon: int = 40) -> list[tuple[str, int, MpcState]]:
     """``(part, seed, state)``: the first ``per_part`` drawn episode starts of each part of the day."""
     out: list[tuple[str, int, MpcState]] = []
-    count = {name: 0 for name, _, _ in PARTS}
-    seed = SEED0
-    while min(count.values()) < per_part:
+    seeds = seeds_by_bin(net, SEED0, per_part, [(lo, hi) for _, lo, hi in PARTS])  # per_part of each, in order
+    for i, seed in enumerate(seeds):
         spec = EpisodeSpec.draw(net, seed)
-        part = part_of(spec.s0)
-        if part is not None and count[part] < per_part:
-            realised, _ = scenario(net, spec)
-            out.append((part, seed, Plant(net, realised, spec.s0, spec.depot).state(horizon)))
-            count[part] += 1
-        seed += 1
+        realised, _ = scenario(net, spec)
+        out.append((PARTS[i // per_part][0], seed, Plant(net, realised, spec.s0, spec.depot).state(horizon)))
     return sorted(out, key=lambda r: (r[2].s0, r[1]))
 
 
