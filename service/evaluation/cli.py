@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="definition of (I): the best known schedule on the nonlinear index, or the MILP (linear index)")
     p.add_argument("--benchmark-limit", type=float, default=600.0, help="time limit of (I)'s MILP, s")
     p.add_argument("--benchmark-minlp-limit", type=float, default=600.0,
-                   help="time limit of SCIP's MINLP inside (I) best-known, s")
+                   help="time limit of SCIP's MINLP inside (I) best-known, s (0: SCIP left out)")
     p.add_argument("--minlp-limit", type=float, default=240.0, help="time limit of the MINLP (II) per step, s")
     p.add_argument("--top-k", type=int, default=4)
     p.add_argument("--workers", type=int, default=1)

@@ -51,7 +51,8 @@ class Method:
         """Why this method cannot run on this machine, or None."""
         if self.kind in ("nlp", "minlp", "best-known") and importlib.util.find_spec("casadi") is None:
             return NO_CASADI
-        if self.kind in ("minlp", "best-known") and importlib.util.find_spec("pyscipopt") is None:
+        needs_scip = self.kind == "minlp" or (self.kind == "best-known" and self.minlp_limit > 0)
+        if needs_scip and importlib.util.find_spec("pyscipopt") is None:
             return NO_SCIP
         if self.kind in ("learned", "nlp") and not (self.models and (Path(self.models) / "manifest.json").is_file()):
             return f"no ensemble manifest at {self.models!r}"
@@ -88,7 +89,8 @@ def benchmark_method(benchmark: str = "best-known", benchmark_limit: float = 600
                      minlp_limit: float = 600.0) -> Method:
     """(I) by its definition (:data:`BENCHMARKS`); ``benchmark_limit`` is the MILP's limit, ``minlp_limit`` SCIP's."""
     if benchmark == "best-known":
-        return Method("I", f"(I) Benchmark: best known on the nonlinear index (MILP, MILP + NLP, MINLP {minlp_limit:g} s)",
+        minlp = f"MINLP {minlp_limit:g} s" if minlp_limit > 0 else "MINLP off"
+        return Method("I", f"(I) Benchmark: best known on the nonlinear index (MILP, MILP + NLP, {minlp})",
                       "best-known", benchmark_limit, 1e-4, minlp_limit=minlp_limit)
     if benchmark == "milp-linear":
         return Method("I", "(I) Benchmark: MILP, long limit, gap 1e-4", "milp", benchmark_limit, 1e-4)

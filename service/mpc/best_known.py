@@ -120,8 +120,10 @@ def best_known_controller(network: Network, milp_limit: float = 600.0, mip_gap: 
                           node_limit: int | None = None) -> EpisodeController:
     """(I): the best of the MILP, the MILP's integers re-timed by the NLP, and SCIP's MINLP from both.
 
-    Each solver has its own limit (a benchmark has no step budget). The applied result's objective is its cost
-    on the nonlinear index; the source is ``best:<candidate>``.
+    Each solver has its own limit (a benchmark has no step budget). ``minlp_limit <= 0`` leaves SCIP out: on
+    Beijing it does not finish its root within a minute and dies after it (docs/evaluation.md), so a long run
+    need not pay for it at every step. The applied result's objective is its cost on the nonlinear index; the
+    source is ``best:<candidate>``.
     """
 
     @timed
@@ -135,7 +137,7 @@ def best_known_controller(network: Network, milp_limit: float = 600.0, mip_gap: 
         if nlp.status.feasible and nlp.primal is not None and nlp.objective is not None:
             cands.append(Candidate("milp+nlp", nlp, nlp.objective))
             starts.append(nlp.primal)
-        scip, _ = minlp_point(network, problem, starts, minlp_limit, node_limit)
+        scip = minlp_point(network, problem, starts, minlp_limit, node_limit)[0] if minlp_limit > 0 else None
         if scip is not None:
             cands.append(replace(scip, source="minlp"))  # projected or not: the name of the method that won
         best = best_of(cands)

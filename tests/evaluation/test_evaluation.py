@@ -92,6 +92,8 @@ def test_nonlinear_methods_say_why_they_do_not_run(monkeypatch):
     if real("casadi") is not None:
         assert minlp.unavailable() == NO_SCIP and best.unavailable() == NO_SCIP
     assert benchmark_method("milp-linear").unavailable() is None
+    assert benchmark_method("best-known", minlp_limit=0.0).unavailable() in (None, NO_CASADI)  # SCIP left out
+    assert "MINLP off" in benchmark_method("best-known", minlp_limit=0.0).label
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "casadi" else real(name, *a))
     assert Method("VI", "(VI)", "nlp", models="models").unavailable() == "casadi not installed (pip install '.[nlp]')"
     assert minlp.unavailable() == NO_CASADI and best.unavailable() == NO_CASADI

@@ -59,3 +59,17 @@ def test_minlp_controller_is_no_worse_than_its_milp_start(tiny):
     assert out.result.objective <= f(milp.primal) + 1e-9
     assert violation(problem, out.result.primal) <= HIGHS_TOL
     assert np.all(np.isfinite(out.decision.departure[0]))
+
+
+def test_a_zero_minlp_limit_leaves_scip_out(tiny, monkeypatch):
+    """``--benchmark-minlp-limit 0``: SCIP is never called, and (I) is the better of the MILP and its NLP."""
+    import service.mpc.best_known as best_known
+
+    def no_scip(*args, **kwargs):
+        raise AssertionError("SCIP was called")
+
+    monkeypatch.setattr(best_known, "minlp_point", no_scip)
+    state = plant_for(tiny, 1).state(H)
+    out = best_known_controller(tiny, 60.0, 1e-4, 0.0)(state)
+    assert out.source in ("best:milp", "best:milp+nlp")
+    assert check_window(tiny, state, out.result) == []
