@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+from dataclasses import replace
 from pathlib import Path
 
 from service.evaluation.methods import BENCHMARKS  # plain data: no offline extra needed to register
@@ -39,6 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--benchmark-minlp-limit", type=float, default=600.0,
                    help="time limit of SCIP's MINLP inside (I) best-known, s (0: SCIP left out)")
     p.add_argument("--minlp-limit", type=float, default=240.0, help="time limit of the MINLP (II) per step, s")
+    p.add_argument("--open-loop-limit", type=float, default=0.0,
+                   help="CPU s of a MILP (1e-4) on every state a learned + LP method saw: its open-loop gap (0: off)")
     p.add_argument("--top-k", type=int, default=4)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--backend", choices=BACKENDS, default="local")
@@ -89,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     methods = [m for m in default_methods(args.models, args.full_models, args.benchmark_limit, 240.0, args.top_k,
                                           args.benchmark, args.benchmark_minlp_limit, args.minlp_limit)
                if m.key in wanted]
+    if args.open_loop_limit > 0:
+        methods = [replace(m, reference_limit=args.open_loop_limit) if m.kind == "learned" else m for m in methods]
     with_reference = "I" in [m.key for m in methods]
     if not with_reference and args.report_only:
         raise SystemExit("--methods must include I: it is the reference of every gap")

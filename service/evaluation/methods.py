@@ -46,6 +46,11 @@ class Method:
     top_k: int = 0  # > 0: solve the top-k networks in parallel and keep the cheapest feasible
     minlp_limit: float = 240.0  # s, SCIP's limit inside (I) best-known
     node_limit: int | None = None  # SCIP's node limit (tests: independent of the machine's load)
+    reference_limit: float = 0.0  # CPU s; > 0 (learned methods): every step's state is also solved by the MILP
+
+    def __post_init__(self):
+        if self.reference_limit > 0 and self.kind != "learned":  # an NLP's objective is on the other index
+            raise ValueError(f"method {self.key}: an open-loop reference is for learned + LP methods only")
 
     def unavailable(self) -> str | None:
         """Why this method cannot run on this machine, or None."""

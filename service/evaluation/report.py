@@ -26,9 +26,10 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     ref = {r["seed"]: r for r in results[REFERENCE]}
     out = {}
     for key, runs in results.items():
-        ep_gap, step_gap, times, walls, sources = [], [], [], [], []
+        ep_gap, step_gap, times, walls, sources, open_loops = [], [], [], [], [], []
         for r in runs:
             base = ref.get(r["seed"])
+            open_loops += [s["open_loop"] for s in r["steps"] if "gap_pct" in s.get("open_loop", {})]
             times += [s["cpu"] for s in r["steps"]]
             walls += [s["time"] for s in r["steps"]]
             sources += [s["source"] for s in r["steps"]]
@@ -48,8 +49,17 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
             "feasible_before_fallback": sum(not s.startswith("fallback") for s in sources) / n,
             "sources": {k: sources.count(k) / n for k in kinds},
             "raw": {"gap_episode": ep_gap, "gap_step": step_gap, "time": times},
-        }
+        } | ({"open_loop": open_loop_summary(open_loops), "open_loop_raw": open_loops} if open_loops else {})
     return out
+
+
+def open_loop_summary(refs: list[dict]) -> dict:
+    """The open-loop gaps of a method's steps (linear index, against the MILP on the same state; run.open_loop):
+    the gap to the reference, the gap to its proven bound, and the references' own certified gaps."""
+    certified = [r["certified_gap_pct"] for r in refs if r.get("certified_gap_pct") is not None]
+    return {"steps": len(refs), "gap": _summary([r["gap_pct"] for r in refs]),
+            "bound_gap": _summary([r["bound_gap_pct"] for r in refs if r.get("bound_gap_pct") is not None]),
+            "reference_certified_max": max(certified, default=float("nan"))}
 
 
 def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[dict]]:
@@ -67,20 +77,26 @@ def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[d
 
 
 def bin_table(results: dict[str, list[dict]], methods: list[Method], bins: list[tuple[int, int]]) -> str:
-    """Per part of the day (s0 bin): steps, per-step gap to (I), feasibility before fallback and CPU per step."""
-    lines = ["| s0 bin | method | steps | gap mean % | gap max % | feasible before fallback | CPU mean s |",
-             "|---|---|---|---|---|---|---|"]
+    """Per part of the day (s0 bin): steps, per-step gap to (I) (closed loop, nonlinear index), the open-loop gap
+    where a method has one (linear index, against the MILP on its own states; the reference's certified gap at
+    worst beside it), feasibility before fallback and CPU per step."""
+    lines = ["| s0 bin | method | steps | closed-loop gap mean % | max % | open-loop gap mean % | max % | "
+             "reference certified gap max % | feasible before fallback | CPU mean s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for lo, hi in bins:
         part = in_bin(results, lo, hi)
         if REFERENCE not in part:
-            lines.append(f"| {lo}-{hi - 1} | – | 0 | | | | |")
+            lines.append(f"| {lo}-{hi - 1} | – | 0 | | | | | | | |")
             continue
         stats = statistics(part)
         for m in methods:
             if m.key in stats:
                 st, g = stats[m.key], stats[m.key]["gap_step"]
+                ol = st.get("open_loop")
+                opened = (f"{ol['gap']['mean']:.3f} | {ol['gap']['max']:.3f} | {ol['reference_certified_max']:.3f}"
+                          if ol else "– | – | –")
                 lines.append(f"| {lo}-{hi - 1} | {m.key} | {st['steps']} | {g['mean']:.2f} | {g['max']:.2f} | "
-                             f"{100 * st['feasible_before_fallback']:.1f} % | {st['time']['mean']:.3f} |")
+                             f"{opened} | {100 * st['feasible_before_fallback']:.1f} % | {st['time']['mean']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -142,6 +158,35 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
     return paths
 
 
+def bin_plot(results: dict[str, list[dict]], bins: list[tuple[int, int]], out: Path) -> Path:
+    """Per part of the day, every method's per-step gaps: closed loop against (I), and open loop where it exists."""
+    parts = [(f"{lo}-{hi - 1}", statistics(in_bin(results, lo, hi))) for lo, hi in bins]
+    parts = [(name, st) for name, st in parts if st and REFERENCE in st]
+    keys = [k for k in results if k != REFERENCE]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for ax, (title, values) in zip(axes, [
+            ("closed loop: gap to (I) per step, nonlinear index, %", lambda st: st["raw"]["gap_step"]),
+            ("open loop: gap to the MILP on the same state, linear index, %",
+             lambda st: [r["gap_pct"] for r in st.get("open_loop_raw", [])])]):
+        width = 0.8 / max(len(keys), 1)
+        for i, k in enumerate(keys):
+            data = [values(st[k]) if k in st else [] for _, st in parts]
+            pos = [j + (i - (len(keys) - 1) / 2) * width for j in range(len(parts))]
+            keep = [(p, d) for p, d in zip(pos, data) if d]
+            if keep:
+                box = ax.boxplot([d for _, d in keep], positions=[p for p, _ in keep], widths=width * 0.9,
+                                 patch_artist=True, showfliers=True)
+                for patch in box["boxes"]:
+                    patch.set_facecolor(f"C{i}")
+                ax.plot([], [], color=f"C{i}", lw=6, label=k)
+        ax.set_xticks(range(len(parts)), [name for name, _ in parts])
+        ax.set_xlabel("window start s0")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    return _save(fig, out / "gap_by_part_of_day.png")
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -176,12 +221,22 @@ def write_report(results: dict[str, list[dict]], methods: list[Method], out: Pat
     for k, s in stats.items():
         g = s["gap_episode"]
         lines.append(f"- {k}: mean {g['mean']:.2f} %, max {g['max']:.2f} %, std {g['std']:.2f} %")
+    opened = {k: s["open_loop"] for k, s in stats.items() if "open_loop" in s}
+    if opened:
+        lines += ["", "Open-loop gap (linear index): the controller's objective against the MILP (mip_rel_gap 1e-4, "
+                  "started from the controller's integers) on the same state; bound gap: against that MILP's proven "
+                  "bound, so an upper bound on the distance to the optimum:", ""]
+        lines += [f"- {k} ({o['steps']} steps): gap mean {o['gap']['mean']:.3f} %, max {o['gap']['max']:.3f} %; "
+                  f"bound gap mean {o['bound_gap']['mean']:.3f} %, max {o['bound_gap']['max']:.3f} %; the "
+                  f"references' certified gap at most {o['reference_certified_max']:.3f} %" for k, o in opened.items()]
     if bins:
-        lines += ["", "By part of the day (each step by its window start s0; gaps per step against (I)):", "",
-                  bin_table(results, methods, bins)]
+        bin_plot(results, bins, out)
+        lines += ["", "By part of the day (each step by its window start s0; closed-loop gaps per step against (I), "
+                  "open-loop gaps against the MILP on the same state):", "",
+                  bin_table(results, methods, bins), "", "![by part of the day](gap_by_part_of_day.png)"]
     lines += ["", "![gap](gap_distribution.png) ![time](cpu_time.png) ![cost](episode_cost.png)", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))
-    (out / "results.json").write_text(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "raw"}
+    (out / "results.json").write_text(json.dumps({k: {kk: vv for kk, vv in v.items() if kk not in ("raw", "open_loop_raw")}
                                                   for k, v in stats.items()}, indent=1))
     return path

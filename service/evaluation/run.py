@@ -6,6 +6,11 @@ the day), and a :class:`Demand` scales the expected rates of plant and forecast 
 (``network.demand.draw_scaling``): nominal, or multipliers inside or at the edge of a training range. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it. While a
 job runs, its steps so far are in ``DIR/runs/<key>-<seed>.partial.json`` (rewritten after every step), so a
 run stopped before an episode ends still has its steps: ``collect(..., partial=True)`` reports them.
+
+A learned method with ``reference_limit`` also gets an open-loop gap per step: the MILP (1e-4, that many CPU
+seconds, started from the controller's integers) solves the very state the controller saw, and the step keeps
+the reference's objective, its proven bound and the controller's gap to it on the linear index, the index both
+optimise (:func:`open_loop`).
 """
 
 from __future__ import annotations
@@ -14,11 +19,13 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from service.evaluation.methods import Method
 from service.learning.parallel import Executor, LocalExecutor
-from service.mpc.episode import EpisodeSpec, episode
+from service.mpc.episode import EpisodeSpec, StepRecord, episode
+from service.mpc.solve import solve_milp
 from service.network.case import Network
 from service.network.demand import SCALINGS, draw_scaling
 from service.network.loader import load_case
@@ -65,6 +72,31 @@ def seeds_by_bin(network: Network, first: int, per_bin: int, bins: list[tuple[in
     return [s for b in bins for s in found[b]]
 
 
+REFERENCE_GAP = 1e-4  # mip_rel_gap of the open-loop reference
+
+
+def open_loop(network: Network, rec: StepRecord, cpu_limit: float) -> dict:
+    """The step's open-loop reference: the MILP on the state the controller saw, started from its integers (so
+    the reference is never worse than the controller's plan), and the controller's gap to it, in %.
+
+    ``certified_gap_pct`` is the reference's own proven gap; ``bound_gap_pct`` is the controller's distance to the
+    proven bound, an upper bound on its distance to the optimum whatever the reference reached."""
+    ours = rec.result.objective
+    ref = solve_milp(network, rec.state, 10 * cpu_limit + 60.0, REFERENCE_GAP, threads=1,
+                     start=rec.result.integers, cpu_limit=cpu_limit)
+    if not ref.status.feasible or ref.objective is None or ours is None:
+        return {"status": ref.status.value}
+    bound = ref.dual_bound if ref.dual_bound is not None and np.isfinite(ref.dual_bound) else None
+
+    def pct(a: float, b: float) -> float:  # (a - b) / a in %: a gap of ``a`` above the bound ``b``
+        return 100.0 * (a - b) / max(abs(a), 1e-9)
+
+    return {"status": ref.status.value, "objective": ref.objective, "bound": bound, "ours": ours,
+            "gap_pct": 100.0 * (ours - ref.objective) / abs(ref.objective),
+            "certified_gap_pct": None if bound is None else pct(ref.objective, bound),
+            "bound_gap_pct": None if bound is None else pct(ours, bound)}
+
+
 def episode_job(job: tuple) -> dict:
     """Run one method on one episode; returns per-step realised costs, times and sources.
 
@@ -77,22 +109,23 @@ def episode_job(job: tuple) -> dict:
     method = Method(**method_dict)
     net = load_case(case)
     spec = EpisodeSpec.draw(net, seed)
-    records = []
+    records, refs = [], []
 
     def on_step(rec):
         records.append(rec)
+        refs.append(open_loop(net, rec, method.reference_limit) if method.reference_limit > 0 else None)
         if partial is not None:
-            partial.write_text(json.dumps(_result(method, spec, records, "unfinished when the run stopped", None,
-                                                  demand)))
+            partial.write_text(json.dumps(_result(method, spec, records, refs, "unfinished when the run stopped",
+                                                  None, demand)))
 
     ep = episode(net, method.controller(net), spec, steps, horizon, method.forecast, on_step=on_step,
                  scaling=demand.scaling(net, seed))
     stopped = ep.stopped
-    return _result(method, spec, ep.steps, None if stopped is None else stopped.reason,
+    return _result(method, spec, records, refs, None if stopped is None else stopped.reason,
                    None if stopped is None else stopped.status.value, demand)
 
 
-def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | None, status: str | None,
+def _result(method: Method, spec: EpisodeSpec, records: list, refs: list, aborted: str | None, status: str | None,
             demand: Demand) -> dict:
     return {
         "method": method.key, "label": method.label, "seed": spec.seed, "s0": spec.s0, "demand": asdict(demand),
@@ -100,7 +133,8 @@ def _result(method: Method, spec: EpisodeSpec, records: list, aborted: str | Non
         "steps": [{"s0": s.s0, "stage_cost": s.stage_cost, "time": s.outcome.time, "cpu": s.outcome.cpu,
                    "source": s.outcome.source, "status": s.result.status.value,
                    "objective": s.result.objective, "mip_gap": s.result.mip_gap, "nodes": s.result.nodes}
-                  for s in records],
+                  | ({} if ref is None else {"open_loop": ref})
+                  for s, ref in zip(records, refs)],
     }
 
 

@@ -245,3 +245,29 @@ def test_the_report_gives_each_part_of_the_day_its_own_rows(tiny, tmp_path):
         assert all(st["s0"] >= cut for r in high[key] for st in r["steps"])
     text = write_report(results, methods, tmp_path, {"case": "tiny"}, bins).read_text()
     assert "By part of the day" in text and f"| {cut}-9999 | III |" in text
+
+
+def test_a_learned_method_gets_an_open_loop_gap_on_every_step(tiny, tiny_models, tmp_path):
+    """The MILP on the state the controller saw, started from its integers: never worse than the controller's
+    plan, its bound below both, and the report's table per part of the day and its plot show the gaps."""
+    vii = Method("VII", "(VII) learning + LP", "learned", 60.0, models=str(tiny_models), reference_limit=30.0)
+    methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4), vii]
+    results = evaluate("tiny", methods, [1, 2], steps=3, horizon=10, out=tmp_path, progress=False)
+    steps = [s for r in results["VII"] for s in r["steps"]]
+    assert len(steps) == 6 and all("open_loop" in s for s in steps)
+    assert not any("open_loop" in s for r in results["I"] for s in r["steps"])
+    for s in steps:
+        ref = s["open_loop"]
+        assert ref["ours"] == s["objective"]
+        assert ref["objective"] <= ref["ours"] * (1 + 1e-9) and ref["gap_pct"] >= -1e-7
+        assert ref["bound"] <= ref["objective"] * (1 + 1e-9) and ref["bound_gap_pct"] >= ref["gap_pct"] - 1e-9
+        assert -1e-9 <= ref["certified_gap_pct"] <= 100 * 1e-4 + 1e-9  # the tiny MILP closes to 1e-4
+    s0s = sorted({st["s0"] for r in results["I"] for st in r["steps"]})
+    bins = [(0, s0s[len(s0s) // 2]), (s0s[len(s0s) // 2], 10_000)]
+    text = write_report(results, methods, tmp_path, {"case": "tiny"}, bins).read_text()
+    stats = json.loads((tmp_path / "results.json").read_text())
+    assert stats["VII"]["open_loop"]["steps"] == 6 and "open_loop" not in stats["I"]
+    assert "Open-loop gap (linear index)" in text and "| VII | " in text
+    assert (tmp_path / "gap_by_part_of_day.png").stat().st_size > 5_000
+    with pytest.raises(ValueError, match="learned \\+ LP methods only"):
+        Method("III", "(III) MILP", "milp", reference_limit=10.0)
