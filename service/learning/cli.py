@@ -72,6 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the learning state the networks read (full: method (V) of the evaluation)")
     t.add_argument("--max-gap", type=float, default=None,
                    help="train only on labels whose certified gap is at most this fraction (default: every label)")
+    t.add_argument("--memory-of-reduced", action="store_true",
+                   help="full state only: train on as many points as the reduced state fits in the same memory "
+                        "(the paper's Table 1 comparison)")
     _parallel(t)
     t.set_defaults(func=run_train)
 
@@ -127,7 +130,8 @@ def run_summary(args) -> int:
 def run_train(args) -> int:
     from service.learning.train import sweep
 
-    for s in sweep(args.data, args.grid, args.out, _executor(args), state=args.state, max_gap=args.max_gap):
+    for s in sweep(args.data, args.grid, args.out, _executor(args), state=args.state, max_gap=args.max_gap,
+                   memory_of_reduced=args.memory_of_reduced):
         print(f"{s['name']:<32} epochs {s['epochs']:>4}  val {s['best_val_loss']:.4f}  "
               f"test acc {s['test_accuracy']:.3f}  {s['seconds']:.0f} s")
     return 0

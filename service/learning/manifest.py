@@ -73,7 +73,8 @@ def write_models(out: Path, networks: Path, info: dict, chosen: list, selection:
                 "code_revision": _revision(), "case": info["case"], "case_digest": net.digest,
                 "horizon": info["horizon"], "state": info.get("state", "reduced"), "reduction": info["reduction"],
                 "normaliser": info["normaliser"],
-                "class_map": info["class_map"], "dataset": info["dataset"] | {"records": info["records"]},
+                "class_map": info["class_map"], "dataset": info["dataset"] | {"records": info["records"]}
+                | ({"memory": info["memory"]} if "memory" in info else {}),
                 "selection": selection, "held_out": held_out, "networks": members}
     tmp = out / (MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=1))

@@ -77,11 +77,29 @@ def split_episodes(episodes: np.ndarray, fractions=SPLIT, seed: int = SPLIT_SEED
     return {"train": eps[:n_train], "val": eps[n_train:n_train + n_val], "test": eps[n_train + n_val:]}
 
 
-def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max_gap: float | None = None) -> dict:
+UNUSED = 3  # ``part`` of a training point left out by the memory budget (:func:`same_memory`)
+
+
+def same_memory(part: np.ndarray, reduced_dim: int, full_dim: int, seed: int = SPLIT_SEED) -> np.ndarray:
+    """``part`` with the training split thinned to the points of ``full_dim`` floats that fit in the memory of
+    all of them at ``reduced_dim`` floats: the paper's Table 1 comparison (the reduced state fits more points in
+    the same memory). Validation and test stay whole, so both ensembles are judged on the same points."""
+    train = np.flatnonzero(part == 0)
+    keep = len(train) * reduced_dim // full_dim
+    drop = np.random.default_rng(seed).permutation(train)[keep:]
+    out = part.copy()
+    out[drop] = UNUSED
+    return out
+
+
+def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max_gap: float | None = None,
+            memory_of_reduced: bool = False) -> dict:
     """Split, fit the normaliser on the training split and write the shared inputs of all runs.
 
     ``data`` is one dataset directory or several (see :func:`load_records`); ``max_gap`` keeps only labels
-    whose certified gap is at most that fraction (None: every row labelled at generation).
+    whose certified gap is at most that fraction (None: every row labelled at generation);
+    ``memory_of_reduced`` (full state only) trains on as many points as the reduced state fits in the same
+    memory (:func:`same_memory`).
 
     An existing preparation of the same data is kept; one of other data is refused while runs exist,
     because those runs were trained on its split and normalisation.
@@ -91,7 +109,7 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
     if (out / "prepared.json").exists():
         old = json.loads((out / "prepared.json").read_text())
         if (old["dataset"]["hash"] == dataset_hash(man) and old.get("state", "reduced") == state
-                and old["dataset"].get("max_gap") == max_gap):
+                and old["dataset"].get("max_gap") == max_gap and ("memory" in old) == memory_of_reduced):
             return old
         if any((out / "runs").glob("*/config.json")):
             raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
@@ -101,10 +119,19 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
         raise ValueError(f"{_names(data)}: dataset made for case digest {man['case_digest'][:12]}, the case is {net.digest[:12]}")
     splits = split_episodes(rec["episode"])
     part = np.select([np.isin(rec["episode"], splits[s]) for s in ("train", "val", "test")], [0, 1, 2])
+    s = man["settings"]
+    reduction = ReductionSpec(s["segments"], s["segment_length"])
+    memory = None
+    if memory_of_reduced:
+        if state != "full":
+            raise ValueError("the memory budget of the reduced state thins a full-state training set only")
+        dims = {k: dimension(net, s["horizon"], k, reduction) for k in ("reduced", "full")}
+        part = same_memory(part, dims["reduced"], dims["full"])
+        memory = {"reduced_dim": dims["reduced"], "full_dim": dims["full"],
+                  "train_points_all": int(np.isin(part, (0, UNUSED)).sum()), "train_points": int((part == 0).sum())}
     norm = Normaliser.fit(rec["x"][part == 0])
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / "prepared.npz", x=norm(rec["x"]), y=rec["y"], part=part)
-    s = man["settings"]
     info = {"case": man["case"], "case_digest": net.digest, "horizon": s["horizon"], "state": state,
             "reduction": {"segments": s["segments"], "segment_length": s["segment_length"]},
             "input_dim": int(rec["x"].shape[1]), "steps": int(rec["y"].shape[2]),
@@ -115,7 +142,9 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
             "dataset": {"path": _names(data), "hash": dataset_hash(man), "labelled": int(len(part)),
                         "max_gap": max_gap, "gap_max_seen": float(np.max(rec["gap"])), "overflowed": rec["overflowed"],
                         "demand": demand_ranges(man, _names(data)), "counts": man.get("counts", {})}}
-    if info["input_dim"] != dimension(net, s["horizon"], state, ReductionSpec(**info["reduction"])):
+    if memory is not None:
+        info["memory"] = memory
+    if info["input_dim"] != dimension(net, s["horizon"], state, reduction):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
@@ -226,11 +255,11 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
 
 def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
-          state: Kind = "reduced", max_gap: float | None = None) -> list[dict]:
+          state: Kind = "reduced", max_gap: float | None = None, memory_of_reduced: bool = False) -> list[dict]:
     """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
     from tqdm import tqdm
 
-    prepare(data, out, state, max_gap)
+    prepare(data, out, state, max_gap, memory_of_reduced)
     configs = read_grid(grid)
     todo = [c for c in configs if not (out / "runs" / c.name / "config.json").exists()]
     executor = executor or LocalExecutor(1)

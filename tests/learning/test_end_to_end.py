@@ -141,3 +141,27 @@ def test_selection_reuses_the_milp_reference_of_the_same_episodes(tiny_nets, tmp
     assert again["selection"]["milp_costs"] == first["selection"]["milp_costs"]
     longer = select(tiny_nets, tmp_path / "c", episodes=2, size=2, steps=4, progress=False, reference=ref)
     assert kinds.count("milp") == 2 and len(longer["selection"]["milp_costs"]) == 2  # other settings: solved anew
+
+
+def test_full_state_at_the_memory_of_the_reduced_state(tiny_data, tiny, tmp_path):
+    """Table 1's comparison: the full-state training split is thinned to what the reduced state fits in the same
+    memory, seeded; validation and test stay whole, and the reduced state refuses the option."""
+    from service.learning.reduction import ReductionSpec, dimension
+    from service.learning.train import UNUSED, prepare, same_memory
+
+    whole = prepare(tiny_data, tmp_path / "whole", state="full")
+    info = prepare(tiny_data, tmp_path / "budget", state="full", memory_of_reduced=True)
+    spec = ReductionSpec(**info["reduction"])
+    dr, df = (dimension(tiny, info["horizon"], k, spec) for k in ("reduced", "full"))
+    mem = info["memory"]
+    assert mem == {"reduced_dim": dr, "full_dim": df, "train_points_all": whole["records"]["train"],
+                   "train_points": whole["records"]["train"] * dr // df}
+    assert info["records"]["train"] == mem["train_points"] < whole["records"]["train"]
+    assert info["records"]["val"] == whole["records"]["val"] and info["records"]["test"] == whole["records"]["test"]
+    assert mem["train_points"] * df <= mem["train_points_all"] * dr  # within the reduced state's memory
+    part = np.array([0] * 10 + [1, 2])
+    thinned = same_memory(part, 3, 10)
+    assert (thinned == 0).sum() == 3 and (thinned == UNUSED).sum() == 7 and list(thinned[-2:]) == [1, 2]
+    assert np.array_equal(thinned, same_memory(part, 3, 10))  # seeded
+    with pytest.raises(ValueError, match="full-state training set only"):
+        prepare(tiny_data, tmp_path / "r", state="reduced", memory_of_reduced=True)
