@@ -95,10 +95,12 @@ def references(net: Network, states, path: Path, time_limit: float) -> dict:
     return cache
 
 
-def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s: float) -> dict:
+def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s: float,
+            descent_share: float = ControlConfig.polish_descent_share) -> dict:
     """One answer of a fresh controller (cold: no basis or plan of another state), as the service configures it."""
     ctl = Controller(net, predictor, ControlConfig(budget_s=budget_s, milp_s=min(5.0, budget_s), certify=True,
-                                                   polish_s=polish_s, polish_mip_gap=1e-3))
+                                                   polish_s=polish_s, polish_mip_gap=1e-3,
+                                                   polish_descent_share=descent_share))
     t, c = time.perf_counter(), time.process_time()
     res = ctl.decide(state)
     latency, cpu = time.perf_counter() - t, time.process_time() - c
@@ -110,6 +112,7 @@ def run_one(net: Network, predictor, state: MpcState, polish_s: float, budget_s:
             "learned_objective": learned, "bound": q and q.bound, "bound_source": q and q.bound_source and q.bound_source.value,
             "certified_gap_pct": q and q.certified_gap_pct, "polish": p and p.outcome.value,
             "polish_time_s": p and p.time_s, "polish_reason": p and p.reason, "timings": res.timings,
+            "descent_moves": p and p.descent_moves,
             "attempts": [[a.source, a.status, round(a.time, 4), a.iterations] for a in res.attempts]}
 
 
@@ -156,7 +159,7 @@ def report(summary: dict) -> str:
     lines = [f"# Anytime answers: polish off / on ({summary['case']}, {summary['states']} held-out states)", "",
              f"`python -m bench.anytime` on {summary['machine']}, models {summary.get('models', '-')}; "
              f"{summary['shared_machine']}. Budget "
-             f"{summary['budget_s']:g} s. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
+             f"{summary['budget_s']:g} s, descent share {summary.get('descent_share', 0):g} of the polish cap. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
              f"{ref['optimal']} of {summary['states']} (the others: best known). Gap to optimum = (objective - "
              "reference) / reference; certified gap = (objective - bound) / objective; both in %.", "",
              "| polish | part | latency p50 / max (s) | CPU p50 / max (s) | gap to optimum mean / max | certified mean / max "
@@ -188,6 +191,8 @@ def main() -> int:
     ap.add_argument("--references-only", action="store_true")
     ap.add_argument("--polish", type=float, nargs="+", default=[0.0, 2.0, 5.0, 10.0])
     ap.add_argument("--budget", type=float, default=10.0, help="the control budget (RESCHED_BUDGET_S)")
+    ap.add_argument("--descent-share", type=float, default=ControlConfig.polish_descent_share,
+                    help="share of the polish cap for the descent (RESCHED_POLISH_DESCENT_SHARE; 0 = off)")
     ap.add_argument("--fresh", action="store_true", help="recompute the controller runs (the references stay cached)")
     ap.add_argument("--out", type=Path, default=RESULTS / "anytime.json")
     ap.add_argument("--models", type=Path, default=REPO / "models", help="the ensemble to serve (default: the bundled one)")
@@ -214,7 +219,7 @@ def main() -> int:
             key = f"{ps:g}:{seed}"
             if key in runs:
                 continue
-            row = run_one(net, predictor, state, ps, args.budget)
+            row = run_one(net, predictor, state, ps, args.budget, args.descent_share)
             row |= {"part": part, "seed": seed, "s0": state.s0, "polish_s": ps}
             runs[key] = row
             save(runs_path, runs)
@@ -228,6 +233,7 @@ def main() -> int:
             rows.append(r | {"reference": ref["objective"], "reference_status": ref["status"],
                              "gap_to_optimum_pct": gap_pct(r["objective"], ref["objective"])})
     summary = {"case": args.case, "states": len(states), "budget_s": args.budget, "machine": platform.platform(),
+               "descent_share": args.descent_share,
                "models": json.loads((args.models / "manifest.json").read_text())["version"],
                "shared_machine": args.machine_note,
                "reference": {"mip_rel_gap": 1e-4, "time_limit_s": args.reference_limit,

@@ -63,6 +63,8 @@ class Settings(BaseSettings):
     certify: bool = Field(True, description="bound every answer by the LP relaxation of its MILP (about one warm LP "
                                             "more per request); off with POLISH_S=0, answers carry no bound")
     polish_mip_gap: float = Field(1e-3, gt=0, lt=1, description="the polish stops once it proves this relative gap")
+    polish_descent_share: float = Field(0.5, ge=0, le=1, description="share of POLISH_S for the descent from the "
+                                        "best member: one train's units or one return at a time (0 = off)")
     polish_scan_share: float = Field(0.25, ge=0, le=1, description="share of POLISH_S for LP-checking the other "
                                      "ensemble members before the polish, which starts from the cheapest (0 = off)")
     streams: int = Field(64, ge=1, le=100_000, description="dispatch streams whose warm starts (basis, previous plan) "

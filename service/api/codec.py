@@ -207,7 +207,8 @@ def polish_body(cr: ControlResult) -> dict | None:
     if p is None:
         return None
     return {"outcome": p.outcome.value, "time_s": round(p.time_s, 6), "improvement": p.improvement,
-            "improvement_pct": p.improvement_pct, "reason": p.reason}
+            "improvement_pct": p.improvement_pct, "reason": p.reason, "descent_moves": p.descent_moves,
+            "descent_improvement": p.descent_improvement}
 
 
 def response_body(network: Network, state: MpcState, cr: ControlResult, schedule_id: str, request_id: str | None,

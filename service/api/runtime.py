@@ -74,7 +74,8 @@ class Runtime:
                           highs_threads=s.highs_threads, warm_across_requests=s.warm_across_requests,
                           tolerances=Tolerances(operating_s=s.state_tolerance_s, pax=s.state_tolerance_pax),
                           certify=s.certify, polish_s=s.polish_s, polish_mip_gap=s.polish_mip_gap,
-                          polish_scan_share=s.polish_scan_share, streams=s.streams),
+                          polish_scan_share=s.polish_scan_share,
+                          polish_descent_share=s.polish_descent_share, streams=s.streams),
             warm_state=self._warm_state, predictor=predictor, torch_threads=s.torch_threads,
             on_loaded=self._on_loaded)
         self.executor = ThreadPoolExecutor(s.max_concurrency, thread_name_prefix="control")

@@ -110,7 +110,8 @@ TripId = Annotated[str, Field(description="trip id: line code and global service
 
 
 class AttemptOut(_Out):
-    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp or infer")
+    source: str = Field(description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp, infer, "
+                                     "bound:lp_relaxation, descent or polish")
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
     iterations: int = Field(description="simplex iterations")
@@ -124,11 +125,15 @@ class PolishOut(_Out):
     improvement: float = Field(description="objective decrease over the plan it started from (linear cost index)")
     improvement_pct: float = Field(description="the same in % of that plan's objective")
     reason: str | None = Field(description="why it was skipped or failed")
+    descent_moves: int = Field(0, description="single-change moves (one train's units, or one return) kept by the "
+                                              "descent before the MILP, each one proven cheaper by its LP")
+    descent_improvement: float = Field(0.0, description="objective decrease by those moves (linear cost index)")
 
 
 class Provenance(_Out):
-    source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>, with +polish when the MILP "
-                                           "polish improved it; null without a schedule")
+    source: str | None = Field(description="network:<rank> (0 = best) or fallback:<rung>, with +descent when the "
+                                           "descent improved it and +polish when the MILP polish did; null without a "
+                                           "schedule")
     rank: int | None = Field(description="rank of the winning ensemble member, null for a fallback")
     networks_tried: int = Field(description="ensemble members whose LP was solved")
     ensemble_size: int

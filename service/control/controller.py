@@ -24,12 +24,13 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from service.control.fallback import initial_plan, shifted_plan
 from service.control.polish import MIN_POLISH_S, BoundSource, Polish, PolishOutcome, Quality, polish, relaxation_bound
 from service.control.predictor import Predictor, StagedPredictor
 from service.control.streams import DEFAULT_STREAM, StreamCache
+from service.mpc.descent import descend
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
@@ -39,8 +40,8 @@ from service.mpc.validation import Tolerances, check_state
 from service.network.case import Network
 
 SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
-POLISH, RELAXATION = "polish", "bound:lp_relaxation"  # attempt sources of the certificate and the polish
-NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION})  # attempts that are not a fixed-integer LP solve
+POLISH, RELAXATION, DESCENT = "polish", "bound:lp_relaxation", "descent"  # attempts of the certificate and polish
+NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION, DESCENT})  # attempts that are not one fixed-integer LP solve
 RESERVE_S = 0.05  # s kept back from the polish for reading its schedule, so the answer stays inside the budget
 
 
@@ -67,6 +68,7 @@ class ControlConfig:
     polish_mip_gap: float = 1e-3  # the polish stops once it proves this relative gap
     polish_guard_s: float = 0.25  # a polish still running this long past its time limit is cancelled
     polish_scan_share: float = 0.25  # share of the polish cap for LP-checking the other members first (0 = off)
+    polish_descent_share: float = 0.5  # share of the polish cap for the descent from the best member (0 = off)
     streams: int = 64  # dispatch streams whose warm starts are kept (LRU)
     tolerances: Tolerances = Tolerances()  # slack of the state validator's rules (RESCHED_STATE_TOLERANCE_*)
 
@@ -207,8 +209,13 @@ class Controller:
                     scan_until = min(until, clock() + cfg.polish_scan_share * cfg.polish_s)
                     res, source, scanned = self._best_member(model, candidates, res, source, scan_until, attempts)
                     tried += scanned  # provenance counts every member the LP checked
+                    descent_until = min(until, clock() + cfg.polish_descent_share * cfg.polish_s)
+                    res, source, moved = self._descend(model, res, source, descent_until, attempts)
                     quality = Quality(res.objective, quality.bound, quality.bound_source)  # the state's bound
+                else:
+                    moved = (0, 0.0)
                 res, source, quality, polished = self._polish(session, res, source, quality, until, attempts)
+                polished = replace(polished, descent_moves=moved[0], descent_improvement=moved[1])
             elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
                 polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
             return finish(ControlStatus.OK, source, res, tried, basis=basis, quality=quality, polished=polished)
@@ -322,6 +329,23 @@ class Controller:
                     and other.objective < best.objective):
                 best, best_source = other, f"network:{rank}"
         return best, best_source, checked
+
+    def _descend(self, model: HighsModel, res: MpcResult, source: str, until: float,
+                 attempts: list[Attempt]) -> tuple[MpcResult, str, tuple[int, float]]:
+        """The descent (:mod:`service.mpc.descent`) from the best member's plan on its warm model until ``until``:
+        the cheaper plan (source ``+descent``) and (moves kept, objective decrease).
+
+        Why before the MILP: on late-afternoon states the MILP's first seconds go to root cuts and find nothing,
+        while single-unit changes close most of the gap (docs/service.md, "Anytime answers")."""
+        if self.config.polish_descent_share <= 0 or self.clock() >= until or res.objective is None:
+            return res, source, (0, 0.0)
+        t = self.clock()
+        found = descend(model, self.network, res, until, self.clock)
+        attempts.append(Attempt(DESCENT, f"{found.moves} moves in {found.solves} LPs", self.clock() - t, 0,
+                                found.result.objective))
+        if not found.moves or found.result.objective is None:
+            return res, source, (0, 0.0)
+        return found.result, f"{source}+descent", (found.moves, res.objective - found.result.objective)
 
     def _polish(self, session: LpSession, res: MpcResult, source: str, quality: Quality, until: float,
                 attempts: list[Attempt]) -> tuple[MpcResult, str, Quality, Polish]:

@@ -73,6 +73,8 @@ class Polish:
     improvement_pct: float = 0.0
     status: str | None = None  # the MILP's status
     reason: str | None = None
+    descent_moves: int = 0  # single-change moves the descent kept before the MILP (service.mpc.descent)
+    descent_improvement: float = 0.0  # objective decrease by those moves (absolute)
 
 
 def relaxation_bound(model: HighsModel, time_limit: float) -> float | None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.mpc.state import Integers
+from service.mpc.state import Integers, fifo
 from service.network.case import Network
 
 
@@ -66,20 +66,8 @@ def decode(network: Network, classes: np.ndarray) -> Integers:
         pattern = c // cm.compositions
         o = (np.arange(cm.candidates)[None, :] < pattern[:, None]).astype(int)
         units.append(cm.units_min + c % cm.compositions)
-        order.append(_fifo(network.lines[m].return_lag, o))
+        order.append(fifo(network.lines[m].return_lag, o))
     return Integers(units=tuple(units), order=tuple(order))
-
-
-def _fifo(lags: tuple[int, ...], o: np.ndarray) -> np.ndarray:
-    """Smallest rows above ``o`` that keep each row non-increasing and each returning run returned later on."""
-    o = o.copy()
-    lag_list = list(lags)
-    pairs = [(c, lag_list.index(lag - 1)) for c, lag in enumerate(lag_list) if lag - 1 in lag_list]
-    for f in range(1, len(o)):
-        for c, c2 in pairs:
-            o[f, c] = max(o[f, c], o[f - 1, c2])
-        o[f] = np.maximum.accumulate(o[f][::-1])[::-1]
-    return o
 
 
 def check(network: Network, integers: Integers) -> list[str]:
@@ -92,7 +80,7 @@ def check(network: Network, integers: Integers) -> list[str]:
             bad.append(f"line {m}: units outside [{ops.units_min}, {ops.units_max}]")
         if ((o != 0) & (o != 1)).any() or (np.diff(o, axis=1) > 0).any():
             bad.append(f"line {m}: an order row is not non-increasing 0/1")
-        if not np.array_equal(_fifo(ln.return_lag, o), o):
+        if not np.array_equal(fifo(ln.return_lag, o), o):
             bad.append(f"line {m}: a returned run is not returned for the next service (FIFO)")
     return bad
 

@@ -145,6 +145,11 @@ class HighsModel:
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
         return self._run(milp=False, integers=integers)
 
+    def reduced_costs(self) -> np.ndarray:
+        """The column duals of the last LP solve: after :meth:`solve_fixed`, those of the fixed integer columns are
+        a subgradient of the fixed LP's optimum in their values (``service.mpc.descent`` ranks moves by them)."""
+        return np.asarray(self.highs.getSolution().col_dual, dtype=float)
+
     def track_incumbents(self) -> None:
         """Keep each improving MILP solution as HiGHS finds it (its callback gives it in the original column space),
         so that a solve that has to be abandoned still yields its best schedule (:meth:`incumbent_result`)."""

@@ -52,6 +52,20 @@ class Integers:
     order: tuple[np.ndarray, ...]
 
 
+def fifo(lags: tuple[int, ...], order: np.ndarray) -> np.ndarray:
+    """The smallest order rows ``[F, C]`` above ``order`` that keep each row non-increasing and each returning
+    run returned for the next service too (a run back before service f is back before f + 1); rows that
+    already follow the rule are unchanged. ``lags`` is the line's ``return_lag``."""
+    o = order.copy()
+    lag_list = list(lags)
+    pairs = [(c, lag_list.index(lag - 1)) for c, lag in enumerate(lag_list) if lag - 1 in lag_list]
+    for f in range(1, len(o)):
+        for c, c2 in pairs:
+            o[f, c] = max(o[f, c], o[f - 1, c2])
+        o[f] = np.maximum.accumulate(o[f][::-1])[::-1]
+    return o
+
+
 @dataclass(frozen=True)
 class Decision:
     """What the plant applies at one step: local service 2 on every platform of every line."""

@@ -25,7 +25,8 @@ def test_quality_and_stream_are_in_the_openapi_schema(client):
     assert {"objective", "bound", "certified_gap_pct", "bound_source"} <= set(quality)
     assert "quality" in schemas["RescheduleResponse"]["properties"]
     assert "polish" in schemas["Provenance"]["properties"]
-    assert {"outcome", "time_s", "improvement", "improvement_pct"} <= set(schemas["PolishOut"]["properties"])
+    assert {"outcome", "time_s", "improvement", "improvement_pct", "descent_moves",
+            "descent_improvement"} <= set(schemas["PolishOut"]["properties"])
     assert "stream" in schemas["RescheduleRequest"]["properties"]
     params = spec["paths"]["/reschedule"]["post"]["parameters"]
     assert any(p["name"].lower() == "x-resched-stream" and p["in"] == "header" for p in params)
@@ -33,7 +34,7 @@ def test_quality_and_stream_are_in_the_openapi_schema(client):
 
 def test_the_answer_and_the_stored_decision_carry_the_certified_quality(tmp_path, database_url, tiny):
     with make_client(tmp_path, database_url, predictor=FixedPredictor(tiny, [3]), polish_s=5.0,
-                     polish_mip_gap=1e-9) as c:
+                     polish_mip_gap=1e-9, polish_descent_share=0.0) as c:  # the MILP polish alone
         wait_ready(c)
         before = sample(c.get("/metrics").text, 'resched_polish_total{outcome="improved"}')
         b = post(c, plant_body(tiny, 1)).json()

@@ -42,7 +42,7 @@ EXPOSED = COUNTERS | GAUGES | PROCESS | {h + s for h in HISTOGRAMS for s in HIST
 OUTCOMES = {"ok", "infeasible", "budget_exhausted", "invalid", "bad_request", "unauthorized", "conflict",
             "overloaded", "too_large", "error"}
 STAGES = {"queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
-SOURCE = re.compile(r"^(network:\d+(\+polish)?|fallback:(shift|keep_order|milp))$")
+SOURCE = re.compile(r"^(network:\d+(\+descent)?(\+polish)?|fallback:(shift|keep_order|milp))$")
 CONTROL_STEP_S = 240
 
 
