@@ -20,6 +20,7 @@ and decoding) and ``solve`` (every LP/MILP attempt). The answer is data (:class:
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -210,7 +211,7 @@ class Controller:
                     res, source, scanned = self._best_member(model, candidates, res, source, scan_until, attempts)
                     tried += scanned  # provenance counts every member the LP checked
                     descent_until = min(until, clock() + cfg.polish_descent_share * cfg.polish_s)
-                    res, source, moved = self._descend(model, res, source, descent_until, attempts)
+                    res, source, moved = self._descend(model, res, source, descent_until, quality.bound, attempts)
                     quality = Quality(res.objective, quality.bound, quality.bound_source)  # the state's bound
                 else:
                     moved = (0, 0.0)
@@ -330,19 +331,23 @@ class Controller:
                 best, best_source = other, f"network:{rank}"
         return best, best_source, checked
 
-    def _descend(self, model: HighsModel, res: MpcResult, source: str, until: float,
+    def _descend(self, model: HighsModel, res: MpcResult, source: str, until: float, bound: float | None,
                  attempts: list[Attempt]) -> tuple[MpcResult, str, tuple[int, float]]:
-        """The descent (:mod:`service.mpc.descent`) from the best member's plan on its warm model until ``until``:
-        the cheaper plan (source ``+descent``) and (moves kept, objective decrease).
+        """The descent (:mod:`service.mpc.descent`) from the best member's plan on its warm model until ``until``,
+        or until ``bound`` (the state's lower bound) certifies the plan within the polish gap, as the polish
+        would stop: the cheaper plan (source ``+descent``) and (moves kept, objective decrease).
 
         Why before the MILP: on late-afternoon states the MILP's first seconds go to root cuts and find nothing,
         while single-unit changes close most of the gap (docs/service.md, "Anytime answers")."""
         if self.config.polish_descent_share <= 0 or self.clock() >= until or res.objective is None:
             return res, source, (0, 0.0)
         t = self.clock()
-        found = descend(model, self.network, res, until, self.clock)
-        attempts.append(Attempt(DESCENT, f"{found.moves} moves in {found.solves} LPs", self.clock() - t, 0,
-                                found.result.objective))
+        gap = self.config.polish_mip_gap  # (objective - bound) / objective <= gap  <=>  objective <= bound / (1 - gap)
+        good_enough = -math.inf if bound is None or gap >= 1 else bound / (1.0 - gap)
+        found = descend(model, self.network, res, until, self.clock, good_enough)
+        if found.solves:
+            attempts.append(Attempt(DESCENT, f"{found.moves} moves in {found.solves} LPs", self.clock() - t, 0,
+                                    found.result.objective))
         if not found.moves or found.result.objective is None:
             return res, source, (0, 0.0)
         return found.result, f"{source}+descent", (found.moves, res.objective - found.result.objective)

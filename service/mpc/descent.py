@@ -69,18 +69,19 @@ def _with_line(integers: Integers, m: int, units: np.ndarray, order: np.ndarray)
 
 
 def descend(model: HighsModel, network: Network, start: MpcResult, until: float,
-            clock: Callable[[], float] = time.perf_counter) -> Descent:
+            clock: Callable[[], float] = time.perf_counter, good_enough: float = -np.inf) -> Descent:
     """First-improvement descent from ``start`` (a feasible fixed-LP result of ``model``'s problem) until the
-    clock passes ``until``. ``model`` is left in LP mode at some plan of the search: re-solve before reusing
-    its basis."""
-    if start.integers is None or start.objective is None or clock() >= until:
+    clock passes ``until`` or the objective is at most ``good_enough`` (a plan the caller can already prove
+    close enough to the optimum). ``model`` is left in LP mode at some plan of the search: re-solve before
+    reusing its basis."""
+    if start.integers is None or start.objective is None or clock() >= until or start.objective <= good_enough:
         return Descent(start, 0, 0)
     cur = model.solve_fixed(start.integers, max(until - clock(), 1e-3))  # its duals: the model held another plan
     solves, kept = 1, 0
     if not cur.status.feasible or cur.objective is None:
         return Descent(start, 0, solves)
     layout = model.problem.layout
-    while clock() < until:
+    while clock() < until and cur.objective > good_enough:
         g = model.reduced_costs()
         ranked = []
         for m, cand in moves(network, cur.integers):

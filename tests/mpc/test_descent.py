@@ -64,3 +64,14 @@ def test_the_descent_only_improves_and_stops_at_a_local_optimum(tiny, start):
         assert not other.status.feasible or other.objective >= out.result.objective * (1 - 1e-9)
     late = descend(session.model, tiny, res, until=-1.0)  # no time: the start as it is
     assert late.result is res and late.moves == 0
+
+
+def test_the_descent_stops_once_its_plan_is_good_enough(tiny, start):
+    """A plan the caller's bound already certifies is not searched further: the service's polish gap rule."""
+    _, session, res = start
+    full = descend(session.model, tiny, res, until=float("inf"))
+    half = (res.objective + full.result.objective) / 2
+    early = descend(session.model, tiny, res, until=float("inf"), good_enough=half)
+    assert early.result.objective <= half and 0 < early.moves <= full.moves
+    assert descend(session.model, tiny, res, until=float("inf"), good_enough=res.objective) == (
+        type(early)(res, 0, 0))
