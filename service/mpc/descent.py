@@ -80,16 +80,17 @@ def descend(model: HighsModel, network: Network, start: MpcResult, until: float,
     solves, kept = 1, 0
     if not cur.status.feasible or cur.objective is None:
         return Descent(start, 0, solves)
+    plan, objective = start.integers, cur.objective
     layout = model.problem.layout
-    while clock() < until and cur.objective > good_enough:
+    while clock() < until and objective > good_enough:
         g = model.reduced_costs()
-        ranked = []
-        for m, cand in moves(network, cur.integers):
+        ranked: list[tuple[float, int, Integers]] = []
+        for m, cand in moves(network, plan):
             lay = layout[m]
-            du = np.asarray(cand.units[m], float) - np.asarray(cur.integers.units[m], float)
-            do = (np.asarray(cand.order[m], float) - np.asarray(cur.integers.order[m], float)).ravel()
+            du = np.asarray(cand.units[m], float) - np.asarray(plan.units[m], float)
+            do = (np.asarray(cand.order[m], float) - np.asarray(plan.order[m], float)).ravel()
             estimate = float(g[lay.units] @ du + g[lay.order.ravel()] @ do)
-            if estimate < -IMPROVEMENT * abs(cur.objective):
+            if estimate < -IMPROVEMENT * abs(objective):
                 ranked.append((estimate, len(ranked), cand))
         ranked.sort(key=lambda t: (t[0], t[1]))
         better = None
@@ -99,10 +100,10 @@ def descend(model: HighsModel, network: Network, start: MpcResult, until: float,
             res = model.solve_fixed(cand, max(until - clock(), 1e-3))
             solves += 1
             if res.status.feasible and res.objective is not None and \
-                    res.objective < cur.objective - IMPROVEMENT * abs(cur.objective):
-                better = res
+                    res.objective < objective - IMPROVEMENT * abs(objective):
+                better = (res, cand, res.objective)
                 break
         if better is None:
             break
-        cur, kept = better, kept + 1  # the model's last solve is this plan: its duals rank the next moves
-    return Descent(cur, kept, solves) if kept and cur.objective < start.objective else Descent(start, 0, solves)
+        (cur, plan, objective), kept = better, kept + 1  # the model's last solve is this plan: its duals rank next
+    return Descent(cur, kept, solves) if kept and objective < start.objective else Descent(start, 0, solves)
