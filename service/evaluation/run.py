@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from service.control.polish import Quality
 from service.evaluation.methods import Method
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, StepRecord, episode
@@ -87,14 +88,10 @@ def open_loop(network: Network, rec: StepRecord, cpu_limit: float) -> dict:
     if not ref.status.feasible or ref.objective is None or ours is None:
         return {"status": ref.status.value}
     bound = ref.dual_bound if ref.dual_bound is not None and np.isfinite(ref.dual_bound) else None
-
-    def pct(a: float, b: float) -> float:  # (a - b) / a in %: a gap of ``a`` above the bound ``b``
-        return 100.0 * (a - b) / max(abs(a), 1e-9)
-
     return {"status": ref.status.value, "objective": ref.objective, "bound": bound, "ours": ours,
             "gap_pct": 100.0 * (ours - ref.objective) / abs(ref.objective),
-            "certified_gap_pct": None if bound is None else pct(ref.objective, bound),
-            "bound_gap_pct": None if bound is None else pct(ours, bound)}
+            "certified_gap_pct": Quality(ref.objective, bound, None).certified_gap_pct,
+            "bound_gap_pct": Quality(ours, bound, None).certified_gap_pct}
 
 
 def episode_job(job: tuple) -> dict:
