@@ -134,6 +134,24 @@ def run_old(cache: Path) -> None:
             applied_cost(net, plant, applied)
 
 
+def run_old_again(cache: Path) -> None:
+    """The old controller once more on the cached states (not driving: the states are the fixed set), so that
+    both pipelines' CPU is measured under the same conditions in one run (``old`` ran on a loaded machine)."""
+    net = load_case(CASE)
+    control = milp_controller(net, OLD["time_limit"], OLD["mip_rel_gap"], threads=1)
+    for (seed, step), rec in states(cache).items():
+        path = cache / "old-again" / f"{seed}_{step:02d}.pkl"
+        if path.exists():
+            continue
+        out = control(rec["state"])
+        r, milp = out.result, out.source == "milp"
+        solved = Solved(r.status.value if milp else SolveStatus.TIME_LIMIT_NO_SOLUTION.value,
+                        r.objective if milp else None, r.dual_bound, r.mip_gap if milp else None,
+                        r.integers if milp else None, out.cpu, out.time, milp and r.status == SolveStatus.OPTIMAL)
+        _dump(path, {"s0": rec["state"].s0, "solved": solved})
+        _log(f"old-again seed {seed} step {step} s0 {rec['state'].s0}: {solved.status} cpu {solved.cpu:.1f} s")
+
+
 def states(cache: Path) -> dict[tuple[int, int], dict]:
     """The old pipeline's cached states ``(seed, step) -> record``."""
     out = {}
@@ -307,19 +325,24 @@ def report(cache: Path, out: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("stage", choices=("old", "new", "candidates", "reference", "report", "all"))
+    ap.add_argument("stage", choices=("old", "old-again", "new", "candidates", "reference", "report", "all"))
     ap.add_argument("--cache", type=Path, default=Path(".cache/bench-labels"))
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--candidates", nargs="*", default=None, help="only these candidates (default: all)")
     ap.add_argument("--cpu-limit", type=float, default=None, help="new: a variant with this CPU limit")
+    ap.add_argument("--descent-cpu", type=float, default=None, help="new: a variant with this descent CPU share")
     args = ap.parse_args(argv)
     if args.stage in ("old", "all"):
         run_old(args.cache)
+    if args.stage == "old-again":
+        run_old_again(args.cache)
     if args.stage in ("new", "all"):
-        if args.cpu_limit is None:
+        if args.cpu_limit is None and args.descent_cpu is None:
             run_new(args.cache, NEW)
-        else:  # a variant of the new pipeline, kept apart (e.g. to choose the default)
+        elif args.descent_cpu is None:  # a variant of the new pipeline, kept apart (e.g. to choose the default)
             run_new(args.cache, replace(NEW, cpu_limit=args.cpu_limit), f"new-cpu{args.cpu_limit:g}")
+        else:
+            run_new(args.cache, replace(NEW, descent_cpu=args.descent_cpu), f"new-descent{args.descent_cpu:g}")
     if args.stage in ("candidates", "all"):
         run_candidates(args.cache, args.candidates)
     if args.stage in ("reference", "all"):

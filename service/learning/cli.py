@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the relaxation shortcut's gap: a MIP start this close to the LP relaxation is the label")
     g.add_argument("--milp-gap", type=float, default=d.milp_gap,
                    help="mip_rel_gap of the MILP when the shortcut fails (default: the label gap)")
+    g.add_argument("--descent-cpu", type=float, default=d.descent_cpu,
+                   help="CPU s of the single-change descent from the MIP start before the MILP (0: off)")
     g.add_argument("--mip-abs-gap", type=float, default=d.mip_abs_gap,
                    help="mip_abs_gap in objective units (0: off); HiGHS stops at whichever gap is met first")
     g.add_argument("--max-gap", type=float, default=d.max_gap,
@@ -111,7 +113,7 @@ def run_generate(args) -> int:
     settings = DataSettings(args.case, args.steps, args.horizon, args.time_limit, args.mip_gap, args.segments,
                             args.segment_length, args.mip_abs_gap, args.max_gap, args.start, args.models,
                             args.demand, args.demand_range[0], args.demand_range[1], args.demand_step, args.forecast,
-                            args.cpu_limit, args.milp_gap)
+                            args.cpu_limit, args.milp_gap, args.descent_cpu)
     args.out.mkdir(parents=True, exist_ok=True)
     manifest = generate(args.out, settings, args.episodes, args.seed, _executor(args),
                         log_file=(args.log or args.out / "generate.log").resolve())

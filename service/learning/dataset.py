@@ -61,6 +61,11 @@ BIN = 20  # services per s0 bin of the manifest
 log = logging.getLogger("resched.dataset")
 
 
+# Settings added after datasets were made without them in their manifest: the value their absence means (the
+# behaviour before the setting existed), so that such a dataset still resumes.
+ADDED_SETTINGS = {"descent_cpu": 0.0}
+
+
 @dataclass(frozen=True)
 class DataSettings:
     """Everything that determines the records (besides the case and the seeds)."""
@@ -83,6 +88,7 @@ class DataSettings:
     forecast: str = "realised"  # or "expected": the controller sees the (scaled) expected rates
     cpu_limit: float = 10.0  # s of CPU per MILP: the limit that decides
     milp_gap: float = 5e-3  # the MILP's mip_rel_gap when the shortcut fails (LabelSettings.milp_gap)
+    descent_cpu: float = 3.0  # s of CPU for the descent before the MILP (LabelSettings.descent_cpu); 0 = off
 
     @property
     def reduction(self) -> ReductionSpec:
@@ -92,7 +98,7 @@ class DataSettings:
     def labelling(self) -> LabelSettings:
         return LabelSettings(time_limit=self.time_limit, cpu_limit=self.cpu_limit, mip_rel_gap=self.mip_gap,
                              mip_abs_gap=self.mip_abs_gap, max_gap=self.max_gap, start=self.start, models=self.models,
-                             milp_gap=self.milp_gap)
+                             milp_gap=self.milp_gap, descent_cpu=self.descent_cpu)
 
 
 def shard_name(seed: int) -> str:
@@ -220,7 +226,7 @@ def generate(out: Path, settings: DataSettings, episodes: int, seed: int = 0, ex
         if old.get("format") != FORMAT:
             raise ValueError(f"{path}: format {old.get('format')!r}; this version writes {FORMAT!r} and only reads "
                              f"the old one; generate into a new --out directory")
-        if old.get("case_digest") != net.digest or old.get("settings") != asdict(settings):
+        if old.get("case_digest") != net.digest or ADDED_SETTINGS | old.get("settings", {}) != asdict(settings):
             raise ValueError(f"{path}: made with other settings or another case ({old.get('settings')}); "
                              f"use a new --out directory")
         manifest["shards"] = old["shards"]

@@ -14,12 +14,14 @@ MILP finds no incumbent, the minimum-units fallback drives the plant and the ste
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from service.learning.labels import decode, encode
+from service.mpc.descent import descend
 from service.mpc.episode import EpisodeController, NoSchedule, fallback, timed
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
@@ -45,6 +47,7 @@ class LabelSettings:
     models: str = "models"  # the ensemble for start "ensemble"/"both"
     relaxation: bool = True  # certify the start by the LP relaxation first; the MILP only if that is not enough
     milp_gap: float = 5e-3  # the MILP's mip_rel_gap (after the shortcut failed): the label gap, so it stops at a label
+    descent_cpu: float = 3.0  # s of CPU for a descent from the start when the shortcut fails (needs relaxation); 0 = off
 
     def __post_init__(self):
         if self.start not in STARTS:
@@ -85,6 +88,7 @@ class CertifiedLabeller:
         self.previous: tuple[int, Integers] | None = None  # (s0, incumbent) of the last step
         self.milp: MpcResult | None = None
         self.start_source = "none"  # where the last MIP start came from
+        self.descent_moves = 0  # moves the last step's descent kept
         self.control: EpisodeController = timed(self._control)
 
     def __call__(self, state: MpcState):
@@ -124,34 +128,50 @@ class CertifiedLabeller:
             return 0.0
         return min(st.mip_abs_gap, ABS_CAP * st.max_gap * abs(bound))
 
-    def by_relaxation(self, state: MpcState, start: Integers | None) -> tuple[MpcResult | None, float]:
-        """The LP relaxation's bound, and the start's LP as a certified result if that bound already meets the
-        MILP's stopping rule (else None).
+    def by_relaxation(self, state: MpcState, start: Integers | None) -> tuple[MpcResult | None, float, Integers | None]:
+        """The LP relaxation's bound, the start's LP as a certified result if that bound already meets the
+        shortcut's rule (else None), and the MILP's start (``start``, or the descent's plan from it).
 
         Both are proven: the relaxation bounds the MILP from below, the start is a feasible MILP solution. On a
         midday state the relaxation is within 1e-4 of the optimum and the two LPs cost about half the MILP.
+        When the rule fails and ``descent_cpu`` is set, a descent (:mod:`service.mpc.descent`) improves the
+        start on the same warm model until the rule holds or its CPU share is spent; its plan starts the MILP.
         """
         st = self.settings
         problem, build = assemble(self.network, state)
         model = HighsModel(problem, self.threads)
         bound = model.solve_relaxation(st.time_limit)
         if start is None or not np.isfinite(bound):
-            return None, bound
+            return None, bound, start
         res = model.solve_fixed(start, st.time_limit)
-        obj = res.objective
-        if obj is None or obj - bound > max(st.mip_rel_gap * abs(obj), self.abs_gap(bound)):
-            return None, bound
-        gap = max(obj - bound, 0.0) / max(abs(obj), 1e-9)
-        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, obj),
-                       build_time=build), bound
+        abs_gap = self.abs_gap(bound)
+
+        def certified(obj: float | None) -> bool:
+            return obj is not None and obj - bound <= max(st.mip_rel_gap * abs(obj), abs_gap)
+
+        if not certified(res.objective) and res.objective is not None and st.descent_cpu > 0:
+            # the largest objective the rule accepts (here rel < 1 and obj >= bound: the rule failed)
+            good_enough = max(bound / (1.0 - st.mip_rel_gap) if bound > 0 else bound, bound + abs_gap)
+            found = descend(model, self.network, res, time.process_time() + st.descent_cpu, time.process_time,
+                            good_enough)
+            self.descent_moves = found.moves
+            res = found.result
+        if not certified(res.objective) or res.objective is None:
+            return None, bound, res.integers if res.integers is not None else start
+        gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
+        return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
+                       build_time=build), bound, res.integers
 
     def _control(self, state: MpcState):
         st = self.settings
         start = self._start(state)
         res, bound = None, -np.inf
+        self.descent_moves = 0
         if st.relaxation:
             check_state(self.network, state)
-            res, bound = self.by_relaxation(state, start)
+            res, bound, start = self.by_relaxation(state, start)
+            if self.descent_moves:
+                self.start_source += "+descent"
             if res is not None:
                 self.start_source += "+relaxation"
         if res is None:

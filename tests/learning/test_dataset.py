@@ -44,6 +44,19 @@ def test_other_settings_are_refused(tmp_path):
         generate(tmp_path, replace(TINY, steps=4), episodes=1, progress=False)
 
 
+def test_a_dataset_from_before_a_setting_existed_resumes_with_its_old_behaviour(tmp_path):
+    """A manifest without ``descent_cpu`` was made without the descent: it resumes with 0 and no other value."""
+    old = replace(TINY, descent_cpu=0.0)
+    generate(tmp_path, old, episodes=1, progress=False)
+    path = tmp_path / dataset.MANIFEST
+    man = json.loads(path.read_text())
+    del man["settings"]["descent_cpu"]
+    path.write_text(json.dumps(man))
+    assert generate(tmp_path, old, episodes=1, progress=False)["counts"]["episodes"] == 1
+    with pytest.raises(ValueError, match="other settings"):
+        generate(tmp_path, replace(TINY, descent_cpu=3.0), episodes=1, progress=False)
+
+
 def test_datasets_combine_when_their_records_mean_the_same(tmp_path, tiny_data):
     other = tmp_path / "short-limit"
     generate(other, replace(TINY, time_limit=30.0), episodes=2, seed=100, progress=False)

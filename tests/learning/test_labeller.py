@@ -35,7 +35,7 @@ def test_the_relaxation_certificate_is_a_proven_one(tiny):
     state = plant_for(tiny, 4).state(10)
     exact = solve_milp(tiny, state, 60.0, 1e-9)
     lab = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=1.0))  # accept whatever the relaxation proves
-    res, bound = lab.by_relaxation(state, exact.integers)
+    res, bound, _ = lab.by_relaxation(state, exact.integers)
     cert = certify(res)
     assert res is not None and verify(tiny, state, res.integers, cert) == []
     assert cert.bound <= exact.objective + 1e-6 and cert.objective >= exact.objective - 1e-6
@@ -81,3 +81,31 @@ def test_the_milp_stops_at_milp_gap_and_its_answer_stays_certified(tiny, monkeyp
     assert seen == [0.02]
     assert out.source == "milp" and verify(tiny, state, lab.milp.integers, cert) == []
     assert cert.gap <= 0.02 + 1e-9
+
+
+def test_the_descent_improves_the_start_and_its_label_stays_certified(tiny):
+    """The descent before the MILP only offers a cheaper start; whatever it ends at, the label is the MILP's
+    (or the relaxation's) certified answer."""
+    from service.learning.certificate import certify, verify
+    from service.mpc.heuristics import keep_order
+    from service.mpc.solve import LpSession, solve_milp
+
+    state = plant_for(tiny, 1).state(8)
+    poor = keep_order(tiny, 8, 3)  # dear on purpose: three units on every service
+    lp = LpSession(tiny, state)
+    exact = solve_milp(tiny, state, 60.0, 1e-9)
+    assert lp.solve(poor, 10.0).objective > exact.objective + 1e-6
+    lab = CertifiedLabeller(tiny, LabelSettings(mip_rel_gap=0.0, mip_abs_gap=0.0, descent_cpu=5.0))
+    res, bound, start = lab.by_relaxation(state, poor)
+    assert lab.descent_moves > 0
+    assert lp.solve(start, 10.0).objective < lp.solve(poor, 10.0).objective - 1e-6
+    assert bound <= exact.objective + 1e-6
+    if res is not None:  # the descent reached the relaxation's bound: a proven optimum
+        assert res.objective <= bound + 1e-6
+    lab.previous = (state.s0 - 1, None)
+    lab.starts = lambda s: [("previous", poor)]
+    out = lab(state)
+    cert = certify(lab.milp)
+    assert out.source == "milp" and lab.start_source.startswith("previous+descent")
+    assert verify(tiny, state, lab.milp.integers, cert) == []
+    assert cert.objective <= exact.objective * (1 + LabelSettings().milp_gap) + 1e-6
