@@ -273,10 +273,14 @@ def _agreement(net, ref: Solved, other: Solved) -> dict:
 
 def report(cache: Path, out: Path) -> dict:
     net = load_case(CASE)
-    old, new = states(cache), _cached(cache, "new")
+    old, new, again = states(cache), _cached(cache, "new"), _cached(cache, "old-again")
     both = sorted(set(old) & set(new))
     s0 = [old[k]["state"].s0 for k in both]
-    o = _summary([old[k]["solved"] for k in both], s0)
+    first = _summary([old[k]["solved"] for k in both], s0)
+    # the baseline: the old controller re-measured on the same states in this run where it is complete
+    # (``old`` drove the episodes on a machine loaded by other sessions), else its first run
+    same_run = bool(both) and set(both) <= set(again)
+    o = _summary([again[k]["solved"] for k in both], s0) if same_run else first
     n = _summary([new[k]["solved"] for k in both], s0)
     cand = {}
     for name in candidates(CANDIDATE_WALL_LIMIT):
@@ -309,7 +313,9 @@ def report(cache: Path, out: Path) -> dict:
         "certified_gap_median_pct": n["certified_gap_median_pct"], "certified_gap_max_pct": n["certified_gap_max_pct"],
         "states": len(both), "complete": len(both) == len(EPISODES) * STEPS,
         "episodes": [{"seed": s, "s0": x} for s, x in EPISODES], "steps": STEPS,
+        "baseline": "old-again: the old controller re-run on the same states" if same_run else "old: its first run",
         "old": {"settings": OLD | {"labels": "optimal only"}} | o,
+        "old_first_run": first,
         "new": {"settings": asdict(NEW)} | n,
         "variants": variants,
         "candidates": {"steps": list(CANDIDATE_STEPS), "wall_time_limit_s": CANDIDATE_WALL_LIMIT} | cand,
