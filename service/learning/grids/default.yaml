@@ -6,9 +6,11 @@ base:
   patience: 10
   batch_size: 32
   max_minutes: 60
+# hidden comes first: the product runs its values outermost, so the 32 cheap nets (about a tenth of the CPU of
+# a 256-unit net per epoch) finish before the expensive half, and a sweep stopped midway has a complete half.
 grid:
-  lr: [1.0e-3, 1.0e-4]
   hidden: [32, 256]
+  lr: [1.0e-3, 1.0e-4]
   dropout: [0.0, 0.5]
   mask: [false, true]
   plateau: [false, true]
