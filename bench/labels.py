@@ -9,6 +9,8 @@ Stages, each cached per state under ``--cache`` (default ``.cache/bench-labels``
     old        drives the fixed episodes in closed loop with today's MILP controller (``milp_controller``,
                240 s, 1e-3); the episodes advance round-robin, one step each, so a partial run covers every
                part of the day. The states it visits are *the* fixed set of states.
+    old-again  re-solves those states with the old controller (not driving them), so that the baseline is
+               measured in the same run as the new pipeline; the report uses it when it covers every state.
     new        labels the same states, episode by episode in order, with :class:`CertifiedLabeller` (the
                default of ``resched dataset generate``): its MIP start is its own previous solution shifted
                by one service, exactly as in generation.
@@ -97,6 +99,14 @@ def _log(msg: str) -> None:
     print(f"{time.strftime('%H:%M:%S')} {msg}", flush=True)
 
 
+def _old_solved(out) -> Solved:
+    """What the old pipeline keeps of one outcome of ``milp_controller``: a label only when optimal."""
+    r, milp = out.result, out.source == "milp"
+    return Solved(r.status.value if milp else SolveStatus.TIME_LIMIT_NO_SOLUTION.value,
+                  r.objective if milp else None, r.dual_bound, r.mip_gap if milp else None,
+                  r.integers if milp else None, out.cpu, out.time, milp and r.status == SolveStatus.OPTIMAL)
+
+
 def run_old(cache: Path) -> None:
     """Closed loop with today's controller, round-robin over the episodes; each step cached with its state."""
     net = load_case(CASE)
@@ -121,11 +131,7 @@ def run_old(cache: Path) -> None:
                 out = control(state)
                 if out.decision is None:
                     raise RuntimeError(f"seed {spec.seed} step {step}: {out.reason}")
-                r = out.result
-                milp = out.source == "milp"
-                solved = Solved(r.status.value if milp else SolveStatus.TIME_LIMIT_NO_SOLUTION.value,
-                                r.objective if milp else None, r.dual_bound, r.mip_gap if milp else None,
-                                r.integers if milp else None, out.cpu, out.time, milp and r.status == SolveStatus.OPTIMAL)
+                solved = _old_solved(out)
                 rec = {"state": state, "decision": out.decision, "solved": solved, "source": out.source}
                 _dump(path, rec)
                 _log(f"old seed {spec.seed} step {step} s0 {state.s0}: {solved.status} gap {solved.gap} "
@@ -143,11 +149,7 @@ def run_old_again(cache: Path) -> None:
         path = cache / "old-again" / f"{seed}_{step:02d}.pkl"
         if path.exists():
             continue
-        out = control(rec["state"])
-        r, milp = out.result, out.source == "milp"
-        solved = Solved(r.status.value if milp else SolveStatus.TIME_LIMIT_NO_SOLUTION.value,
-                        r.objective if milp else None, r.dual_bound, r.mip_gap if milp else None,
-                        r.integers if milp else None, out.cpu, out.time, milp and r.status == SolveStatus.OPTIMAL)
+        solved = _old_solved(control(rec["state"]))
         _dump(path, {"s0": rec["state"].s0, "solved": solved})
         _log(f"old-again seed {seed} step {step} s0 {rec['state'].s0}: {solved.status} cpu {solved.cpu:.1f} s")
 
