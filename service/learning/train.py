@@ -27,6 +27,12 @@ from service.network.loader import load_case
 GRIDS = Path(__file__).parent / "grids"
 SPLIT = (0.8, 0.1, 0.1)
 SPLIT_SEED = 7
+# Training precisions. bf16 autocasts the training step's matrix products to bfloat16 (weights, Adam's state,
+# validation, test and the saved weights stay float32; the service always runs the networks in float32). On
+# this machine's AMX cores an epoch of a 256-unit net took 0.53x the CPU of float32 for the same validation
+# loss, and a 32-unit net's took 1.3x (docs/learning.md), so "auto" is bf16 from BF16_FROM_HIDDEN units.
+PRECISIONS = ("fp32", "bf16", "auto")
+BF16_FROM_HIDDEN = 128
 
 
 @dataclass(frozen=True)
@@ -46,12 +52,23 @@ class TrainConfig:
     batch_size: int = 32
     seed: int = 7
     max_minutes: float = 60.0  # wall-clock budget of one run
+    precision: str = "fp32"  # "bf16": the training step under bfloat16 autocast; "auto": bf16 for large nets
+
+    def __post_init__(self):
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision: bad value {self.precision!r} (expected one of {PRECISIONS})")
+
+    @property
+    def bf16(self) -> bool:
+        """Whether the training step runs under bfloat16 autocast (``precision`` resolved, see PRECISIONS)."""
+        return self.precision == "bf16" or (self.precision == "auto" and self.hidden >= BF16_FROM_HIDDEN)
 
     @property
     def name(self) -> str:
         joint = f"_j{self.joint_threshold}" if self.labels == "joint" else ""
+        bf16 = "_bf16" if self.bf16 else ""
         return (f"lr{self.lr:.0e}_h{self.hidden}_d{self.dropout:g}_m{int(self.mask)}_p{int(self.plateau)}"
-                f"_{self.loss}{joint}")
+                f"_{self.loss}{joint}{bf16}")
 
 
 def read_grid(path: Path) -> list[TrainConfig]:
@@ -220,7 +237,8 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
         total, n = 0.0, 0
         for b in tr[torch.randperm(len(tr), generator=gen)].split(cfg.batch_size):
             opt.zero_grad()
-            loss = loss_fn(model, model(x[b]), y[b], cfg.loss)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                loss = loss_fn(model, model(x[b]), y[b], cfg.loss)
             loss.backward()
             opt.step()
             total, n = total + loss.item() * len(b), n + len(b)

@@ -99,6 +99,28 @@ def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny,
     assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
 
 
+def test_bf16_training_keeps_float32_weights_the_service_loads(tiny_nets, tiny, tmp_path):
+    """A bf16 run autocasts only its training step: the weights it saves are float32 and predict valid plans;
+    an unknown precision is refused before any training."""
+    import shutil
+
+    from service.learning.selection import runs_ensemble
+    from service.learning.train import TrainConfig, train_run
+
+    for name in ("prepared.npz", "prepared.json"):
+        shutil.copy(tiny_nets / name, tmp_path / name)
+    cfg = TrainConfig(hidden=8, epochs=2, precision="bf16")
+    summary = train_run((str(tmp_path), cfg))
+    assert cfg.name.endswith("_bf16") and np.isfinite(summary["best_val_loss"])
+    state = torch.load(tmp_path / "runs" / cfg.name / "weights.pt", weights_only=True)
+    assert all(v.dtype == torch.float32 for k, v in state.items() if v.is_floating_point())
+    ens = runs_ensemble(tiny, tmp_path, [cfg.name])
+    assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
+    assert TrainConfig(hidden=256, precision="auto").bf16 and not TrainConfig(hidden=32, precision="auto").bf16
+    with pytest.raises(ValueError, match="precision: bad value"):
+        train_run((str(tmp_path), TrainConfig(hidden=8, epochs=1, precision="fp8")))
+
+
 def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
     import shutil
 

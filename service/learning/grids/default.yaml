@@ -6,6 +6,7 @@ base:
   patience: 10
   batch_size: 32
   max_minutes: 60
+  precision: auto  # bfloat16 training steps for the 256-unit nets: about half their CPU (docs/learning.md)
 # hidden comes first: the product runs its values outermost, so the 32 cheap nets (about a tenth of the CPU of
 # a 256-unit net per epoch) finish before the expensive half, and a sweep stopped midway has a complete half.
 grid:
