@@ -4,8 +4,10 @@ A step first solves two LPs: the MIP start's (the previous step's incumbent shif
 consecutive states of an episode share all but one free service, and/or the bundled ensemble's plan, whichever
 the LP rates lower) and the LP relaxation. When the relaxation's bound proves the start within ``mip_rel_gap``
 (or ``mip_abs_gap``), that pair is the certificate and the MILP is skipped: about half the states, at a
-fraction of a second. Otherwise the MILP runs from the start with a CPU-time limit (and a wall-clock
-backstop) and stops at ``milp_gap``, by default the label gap itself: a slow state stops at its first
+fraction of a second. Otherwise a descent (:mod:`service.mpc.descent`, single changes ranked by the fixed LP's
+duals) improves the start for up to ``descent_cpu`` CPU seconds, and is the certificate if the relaxation then
+proves it; on the afternoon states it spares the MILP a long sub-MIP that HiGHS cannot interrupt. Failing that,
+the MILP runs from the descent's plan with a CPU-time limit (and a wall-clock backstop) and stops at ``milp_gap``, by default the label gap itself: a slow state stops at its first
 certificate good enough for a label instead of spending its whole limit on the last tenth of a per cent
 (docs/learning.md, "Certified labels"). The incumbent is applied to the plant however the solve ended. It
 becomes a label when its certified gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the
@@ -156,7 +158,7 @@ class CertifiedLabeller:
                             good_enough)
             self.descent_moves = found.moves
             res = found.result
-        if not certified(res.objective) or res.objective is None:
+        if res.objective is None or not certified(res.objective):
             return None, bound, res.integers if res.integers is not None else start
         gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
         return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),
