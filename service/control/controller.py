@@ -20,7 +20,6 @@ and decoding) and ``solve`` (every LP/MILP attempt). The answer is data (:class:
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -31,7 +30,7 @@ from service.control.fallback import initial_plan, shifted_plan
 from service.control.polish import MIN_POLISH_S, BoundSource, Polish, PolishOutcome, Quality, polish, relaxation_bound
 from service.control.predictor import Predictor, StagedPredictor
 from service.control.streams import DEFAULT_STREAM, StreamCache
-from service.mpc.descent import descend
+from service.mpc.descent import certified_limit, descend
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
@@ -342,9 +341,7 @@ class Controller:
         if self.config.polish_descent_share <= 0 or self.clock() >= until or res.objective is None:
             return res, source, (0, 0.0)
         t = self.clock()
-        gap = self.config.polish_mip_gap  # (objective - bound) / objective <= gap  <=>  objective <= bound / (1 - gap)
-        good_enough = -math.inf if bound is None or gap >= 1 else bound / (1.0 - gap)
-        found = descend(model, self.network, res, until, self.clock, good_enough)
+        found = descend(model, self.network, res, until, self.clock, certified_limit(bound, self.config.polish_mip_gap))
         if found.solves:
             attempts.append(Attempt(DESCENT, f"{found.moves} moves in {found.solves} LPs", self.clock() - t, 0,
                                     found.result.objective))

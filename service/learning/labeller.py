@@ -7,11 +7,12 @@ the LP rates lower) and the LP relaxation. When the relaxation's bound proves th
 fraction of a second. Otherwise a descent (:mod:`service.mpc.descent`, single changes ranked by the fixed LP's
 duals) improves the start for up to ``descent_cpu`` CPU seconds, and is the certificate if the relaxation then
 proves it; on the afternoon states it spares the MILP a long sub-MIP that HiGHS cannot interrupt. Failing that,
-the MILP runs from the descent's plan with a CPU-time limit (and a wall-clock backstop) and stops at ``milp_gap``, by default the label gap itself: a slow state stops at its first
-certificate good enough for a label instead of spending its whole limit on the last tenth of a per cent
-(docs/learning.md, "Certified labels"). The incumbent is applied to the plant however the solve ended. It
-becomes a label when its certified gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the
-MILP finds no incumbent, the minimum-units fallback drives the plant and the step has no label.
+the MILP runs from the descent's plan with a CPU-time limit (and a wall-clock backstop) and stops at
+``milp_gap``, by default the label gap itself: a slow state stops at its first certificate good enough for a
+label instead of spending its whole limit on the last tenth of a per cent (docs/learning.md, "Certified
+labels"). The incumbent is applied to the plant however the solve ended. It becomes a label when its certified
+gap (:mod:`service.learning.certificate`) is at most ``max_gap``. When the MILP finds no incumbent, the
+minimum-units fallback drives the plant and the step has no label.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from service.learning.labels import decode, encode
-from service.mpc.descent import descend
+from service.mpc.descent import certified_limit, descend
 from service.mpc.episode import EpisodeController, NoSchedule, fallback, timed
 from service.mpc.highs import HighsModel
 from service.mpc.results import ControlStatus, MpcResult, SolveStatus
@@ -146,19 +147,13 @@ class CertifiedLabeller:
         if start is None or not np.isfinite(bound):
             return None, bound, start
         res = model.solve_fixed(start, st.time_limit)
-        abs_gap = self.abs_gap(bound)
-
-        def certified(obj: float | None) -> bool:
-            return obj is not None and obj - bound <= max(st.mip_rel_gap * abs(obj), abs_gap)
-
-        if not certified(res.objective) and res.objective is not None and st.descent_cpu > 0:
-            # the largest objective the rule accepts (here rel < 1 and obj >= bound: the rule failed)
-            good_enough = max(bound / (1.0 - st.mip_rel_gap) if bound > 0 else bound, bound + abs_gap)
+        accepted = certified_limit(bound, st.mip_rel_gap, self.abs_gap(bound))  # the shortcut's rule as an objective
+        if res.objective is not None and res.objective > accepted and st.descent_cpu > 0:
             found = descend(model, self.network, res, time.process_time() + st.descent_cpu, time.process_time,
-                            good_enough)
+                            accepted)
             self.descent_moves = found.moves
             res = found.result
-        if res.objective is None or not certified(res.objective):
+        if res.objective is None or res.objective > accepted:
             return None, bound, res.integers if res.integers is not None else start
         gap = max(res.objective - bound, 0.0) / max(abs(res.objective), 1e-9)
         return replace(res, status=SolveStatus.OPTIMAL, mip_gap=gap, dual_bound=min(bound, res.objective),

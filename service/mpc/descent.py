@@ -68,6 +68,17 @@ def _with_line(integers: Integers, m: int, units: np.ndarray, order: np.ndarray)
                     order=integers.order[:m] + (order,) + integers.order[m + 1:])
 
 
+def certified_limit(bound: float | None, rel_gap: float, abs_gap: float = 0.0) -> float:
+    """The largest (positive) objective that the lower bound ``bound`` certifies within ``rel_gap`` of itself
+    (``(objective - bound) / objective <= rel_gap``) or within ``abs_gap`` objective units: the descent's stop
+    for a caller whose stopping rule is that gap. -inf without a finite bound."""
+    if bound is None or not np.isfinite(bound):
+        return -np.inf
+    if rel_gap >= 1:  # every positive objective passes the relative rule over a bound >= 0
+        return np.inf if bound >= 0 else bound + abs_gap
+    return max(bound / (1.0 - rel_gap) if bound > 0 else -np.inf, bound + abs_gap)
+
+
 def descend(model: HighsModel, network: Network, start: MpcResult, until: float,
             clock: Callable[[], float] = time.perf_counter, good_enough: float = -np.inf) -> Descent:
     """First-improvement descent from ``start`` (a feasible fixed-LP result of ``model``'s problem) until the

@@ -75,3 +75,16 @@ def test_the_descent_stops_once_its_plan_is_good_enough(tiny, start):
     assert early.result.objective <= half and 0 < early.moves <= full.moves
     assert descend(session.model, tiny, res, until=float("inf"), good_enough=res.objective) == (
         type(early)(res, 0, 0))
+
+
+def test_the_certified_limit_is_the_gap_rule_as_an_objective():
+    """``objective <= certified_limit(bound, rel, abs)`` is ``objective - bound <= max(rel * objective, abs)``."""
+    from service.mpc.descent import certified_limit
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        bound, rel, gap = rng.uniform(0, 1e5), rng.choice([0.0, 1e-3, 5e-3, 0.5]), rng.choice([0.0, 200.0])
+        obj = bound * (1 + rng.uniform(0, 0.01))
+        assert (obj <= certified_limit(bound, rel, gap)) == (obj - bound <= max(rel * obj, gap) + 1e-9 * obj)
+    assert certified_limit(None, 1e-3) == certified_limit(float("-inf"), 1e-3) == -np.inf
+    assert certified_limit(10.0, 1.0) == np.inf
