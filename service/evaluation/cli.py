@@ -7,11 +7,15 @@ import json
 import platform
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from service.evaluation.methods import BENCHMARKS  # plain data: no offline extra needed to register
 from service.learning.parallel import BACKENDS, make_executor
 from service.network.demand import SCALINGS
 from service.network.loader import load_case
+
+if TYPE_CHECKING:
+    from service.evaluation.run import Demand
 
 REPO_MODELS = Path(__file__).resolve().parents[2] / "models"
 
@@ -48,6 +52,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="Ray cluster address")
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: report the run files under --out, unfinished episodes' steps included")
+    p.add_argument("--settings", default=None, type=lambda t: t.split(","),
+                   help="with --report-only: report each --out/SETTING (e.g. nominal,inside,edge: one demand each) "
+                        "and write --out/report.md, the served controller per setting and s0 bin against its targets")
+    p.add_argument("--open-loop-targets", default="nominal,inside", type=lambda t: set(t.split(",")),
+                   help="with --settings: the settings whose demand lies inside the trained range, where the "
+                        "open-loop targets hold")
     p.add_argument("--scaling", action="store_true", help="solve times and sizes over horizons and lines instead")
     p.add_argument("--states", type=int, default=3, help="states per configuration with --scaling")
     p.add_argument("--horizons", default="20,40,60,80")
@@ -69,7 +79,6 @@ def _bins(text: str) -> list[tuple[int, int]]:
 def run(args: argparse.Namespace) -> int:
     # The offline extra (matplotlib, tqdm) is imported here, not at registration, so `resched serve` runs without it.
     from service.evaluation.methods import default_methods
-    from service.evaluation.report import write_report
     from service.evaluation.run import Demand, collect, evaluate, seeds_by_bin
     from service.evaluation.scaling import scaling
     from service.evaluation.scaling_report import write_scaling
@@ -110,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
         demand = Demand(args.demand, *args.demand_range)
     except ValueError as exc:
         raise SystemExit(f"--demand/--demand-range: {exc}") from None
+    if args.settings:
+        if not (args.report_only and args.s0_bins):
+            raise SystemExit("--settings goes with --report-only and --s0-bins (each setting ran on its own)")
+        return _summarise(args, methods, seeds, machine)
     if args.report_only:
         results = collect(args.out, methods, seeds, partial=True)
         if "I" not in results:
@@ -121,6 +134,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"runs written under {args.out}/runs; no report without (I): rerun with I in --methods "
               "(add --report-only to run nothing)")
         return 0
+    path = _report(args, methods, seeds, results, demand, args.out, machine)
+    print(path.read_text())
+    return 0
+
+
+def _report(args: argparse.Namespace, methods: list, seeds: list[int], results: dict, demand: Demand, out: Path,
+            machine: str) -> Path:
+    """One directory's report.md, results.json, plots and scale.json."""
+    from service.evaluation.report import write_report
+
+    wanted = args.methods.split(",")
     scale = {"case": args.case, "episodes": len(seeds), "steps per episode": args.steps,
              **({"s0 bins": [f"{lo}-{hi - 1}" for lo, hi in args.s0_bins]} if args.s0_bins else {}),
              "demand": f"{demand.mode} {demand.low:g}-{demand.high:g}" if demand.mode != "nominal" else "nominal",
@@ -128,7 +152,23 @@ def run(args: argparse.Namespace) -> int:
              "benchmark": args.benchmark, "benchmark limit s": args.benchmark_limit,
              **({"benchmark MINLP limit s": args.benchmark_minlp_limit} if args.benchmark == "best-known" else {}),
              **({"MINLP (II) limit s": args.minlp_limit} if "II" in wanted else {}), "machine": machine}
-    path = write_report(results, methods, args.out, scale, args.s0_bins)
+    path = write_report(results, methods, out, scale, args.s0_bins)
+    (out / "scale.json").write_text(json.dumps(scale, indent=1))
+    return path
+
+
+def _summarise(args: argparse.Namespace, methods: list, seeds: list[int], machine: str) -> int:
+    """--settings: each setting's own report (its demand read from its run files), then the summary across them."""
+    from service.evaluation.daypart import write_summary
+    from service.evaluation.run import Demand, collect
+
+    settings = {}
+    for name in args.settings:
+        results = collect(args.out / name, methods, seeds, partial=True)
+        if "I" not in results:
+            raise SystemExit(f"--settings: no run of (I) under {args.out / name}/runs")
+        _report(args, methods, seeds, results, Demand(**results["I"][0]["demand"]), args.out / name, machine)
+        settings[name] = results
+    path = write_summary(args.out, settings, args.s0_bins, args.open_loop_targets)
     print(path.read_text())
-    (args.out / "scale.json").write_text(json.dumps(scale, indent=1))
     return 0

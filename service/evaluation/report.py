@@ -134,14 +134,14 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
     ax.set_ylabel("gap to (I) per step, %")
     ax.set_title("Optimality gap distribution (nonlinear index)")
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out / "gap_distribution.png"))
+    paths.append(save_figure(fig, out / "gap_distribution.png"))
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.boxplot([stats[k]["raw"]["time"] or [np.nan] for k in keys], tick_labels=keys)
     ax.set_yscale("log")
     ax.set_ylabel("CPU time per step, s (log)")
     ax.set_title("CPU time per method")
     ax.grid(alpha=0.3, which="both")
-    paths.append(_save(fig, out / "cpu_time.png"))
+    paths.append(save_figure(fig, out / "cpu_time.png"))
     fig, ax = plt.subplots(figsize=(8, 4))
     seed = results[REFERENCE][0]["seed"]
     for k in keys:
@@ -154,7 +154,7 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
     ax.set_title(f"Cost along episode seed {seed}")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out / "episode_cost.png"))
+    paths.append(save_figure(fig, out / "episode_cost.png"))
     return paths
 
 
@@ -184,10 +184,10 @@ def bin_plot(results: dict[str, list[dict]], bins: list[tuple[int, int]], out: P
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    return _save(fig, out / "gap_by_part_of_day.png")
+    return save_figure(fig, out / "gap_by_part_of_day.png")
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
