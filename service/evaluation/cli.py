@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "1.6 1.8 past its edge)")
     p.add_argument("--models", default=str(REPO_MODELS), help="ensemble on the reduced state (VI, VII)")
     p.add_argument("--full-models", default=None, help="ensemble trained on the full state (IV, V)")
-    p.add_argument("--methods", default="I,II,III,IV,V,VI,VII,VII-topk,VII-forecast")
+    p.add_argument("--methods", default="I,II,III,IV,V,VI,VII,VII-topk,VII-forecast,VII-served")
     p.add_argument("--benchmark", choices=BENCHMARKS, default="best-known",
                    help="definition of (I): the best known schedule on the nonlinear index, or the MILP (linear index)")
     p.add_argument("--benchmark-limit", type=float, default=600.0, help="time limit of (I)'s MILP, s")

@@ -1,7 +1,7 @@
 """The evaluation by part of the day under several demand settings, held against the bundled ensemble's targets.
 
 Each demand setting is its own evaluation directory (a directory holds one demand), so the figures a reader
-wants side by side, every (setting, s0 bin) of the served controller, live in several reports. This module
+wants side by side, every (setting, s0 bin) of the learned methods, live in several reports. This module
 puts them in one table and one plot, and says per row which target is met and by how much one is missed. The
 targets are the product's (issue 11): the open-loop gap is held to them where the demand lies inside the
 trained range (the settings named in ``inside``), the closed-loop gap and feasibility everywhere.
@@ -37,6 +37,7 @@ class Row:
     """One (setting, bin) of one method: the figures of the table, ``nan`` where nothing was measured."""
 
     setting: str
+    method: str
     part: str
     steps: int
     closed_mean: float
@@ -66,11 +67,11 @@ def rows(setting: str, results: dict[str, list[dict]], bins: list[tuple[int, int
     for lo, hi in bins:
         stats = statistics(part) if REFERENCE in (part := in_bin(results, lo, hi)) else {}
         if key not in stats:
-            out.append(Row(setting, f"{lo}-{hi - 1}", 0, *[float("nan")] * 7))
+            out.append(Row(setting, key, f"{lo}-{hi - 1}", 0, *[float("nan")] * 7))
             continue
         st, nan = stats[key], {"mean": float("nan"), "max": float("nan")}
         ol = st.get("open_loop", {})
-        out.append(Row(setting, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
+        out.append(Row(setting, key, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
                        ol.get("gap", nan)["mean"], ol.get("gap", nan)["max"],
                        ol.get("reference_certified_max", float("nan")), st["feasible_before_fallback"],
                        st["time"]["mean"]))
@@ -78,11 +79,12 @@ def rows(setting: str, results: dict[str, list[dict]], bins: list[tuple[int, int
 
 
 def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: list[tuple[int, int]],
-                  inside: set[str], key: str = "VII", targets: Targets = Targets()) -> Path:
+                  inside: set[str], targets: Targets = Targets()) -> Path:
     """``root/report.md`` and ``root/targets_by_part_of_day.png`` from each setting's results (its directory
-    ``root/<setting>`` has its own report)."""
-    table = [r for name, results in settings.items() for r in rows(name, results, bins, key)]
-    lines = [f"# Evaluation by part of the day: {key} under {len(settings)} demand settings", "",
+    ``root/<setting>`` has its own report): every method but (I), each against the targets."""
+    keys = list(dict.fromkeys(k for results in settings.values() for k in results if k != REFERENCE))
+    table = [r for key in keys for name, results in settings.items() for r in rows(name, results, bins, key)]
+    lines = [f"# Evaluation by part of the day: {', '.join(keys)} under {len(settings)} demand settings", "",
              f"Per setting and s0 bin (each step by its own window start): the closed-loop gap per step against (I) "
              f"on the nonlinear index, the open-loop gap against the MILP (1e-4) on the same state on the linear "
              f"index with the reference's certified gap at worst, feasibility before fallback and CPU per step. "
@@ -90,37 +92,38 @@ def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: 
              f"(held where the demand lies inside the trained range: {', '.join(sorted(inside)) or 'none'}), "
              f"closed loop <= {targets.closed_loop_mean:g} % mean and <= {targets.closed_loop_max:g} % max, "
              f"feasible >= {100 * targets.feasible:g} %. Each setting's full report is in its directory.", "",
-             "| setting | s0 bin | steps | closed-loop mean % | max % | open-loop mean % | max % | "
+             "| method | setting | s0 bin | steps | closed-loop mean % | max % | open-loop mean % | max % | "
              "reference certified max % | feasible | CPU mean s | targets |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table:
         verdict = "no steps" if r.steps == 0 else ("; ".join(r.misses(targets, r.setting in inside)) or "met")
-        lines.append(f"| [{r.setting}]({r.setting}/report.md) | {r.part} | {r.steps} | {r.closed_mean:.3f} | "
+        lines.append(f"| {r.method} | [{r.setting}]({r.setting}/report.md) | {r.part} | {r.steps} | {r.closed_mean:.3f} | "
                      f"{r.closed_max:.3f} | {r.open_mean:.3f} | {r.open_max:.3f} | {r.certified_max:.3f} | "
                      f"{100 * r.feasible:.1f} % | {r.cpu_mean:.3f} | {verdict} |")
     lines += ["", f"Steps in all: {sum(r.steps for r in table)}.", "",
               "![targets by part of the day](targets_by_part_of_day.png)", ""]
-    _plot(table, list(settings), [f"{lo}-{hi - 1}" for lo, hi in bins], targets, root)
+    _plot(table, [(k, name) for k in keys for name in settings], [f"{lo}-{hi - 1}" for lo, hi in bins], targets,
+          root)
     path = Path(root) / "report.md"
     path.write_text("\n".join(lines))
     return path
 
 
-def _plot(table: list[Row], settings: list[str], parts: list[str], targets: Targets, root: Path) -> Path:
-    """Mean and max gap per bin, one bar group per setting, with the targets as lines."""
+def _plot(table: list[Row], groups: list[tuple[str, str]], parts: list[str], targets: Targets, root: Path) -> Path:
+    """Mean and max gap per bin, one bar per (method, setting), with the targets as lines."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    width = 0.8 / max(len(settings), 1)
+    width = 0.8 / max(len(groups), 1)
     for ax, (title, mean, top, limits) in zip(axes, [
             ("closed loop: gap to (I) per step, %", "closed_mean", "closed_max",
              (targets.closed_loop_mean, targets.closed_loop_max)),
             ("open loop: gap to the MILP on the same state, %", "open_mean", "open_max",
              (targets.open_loop_mean, targets.open_loop_max))]):
-        for i, name in enumerate(settings):
-            mine = {r.part: r for r in table if r.setting == name}
-            x = np.arange(len(parts)) + (i - (len(settings) - 1) / 2) * width
-            ax.bar(x, [getattr(mine[p], mean) for p in parts], width * 0.9, color=f"C{i}", label=f"{name} mean")
+        for i, (key, name) in enumerate(groups):
+            mine = {r.part: r for r in table if (r.method, r.setting) == (key, name)}
+            x = np.arange(len(parts)) + (i - (len(groups) - 1) / 2) * width
+            ax.bar(x, [getattr(mine[p], mean) for p in parts], width * 0.9, color=f"C{i}", label=f"{key} {name} mean")
             ax.scatter(x, [getattr(mine[p], top) for p in parts], color=f"C{i}", marker="v", zorder=3,
-                       label=f"{name} max")
+                       label=f"{key} {name} max")
         for limit, style in zip(limits, ("--", ":")):
             ax.axhline(limit, color="k", ls=style, lw=1)
         ax.set_xticks(range(len(parts)), parts)

@@ -9,6 +9,10 @@ fallback ladder) followed by the fixed-integer NLP (Ipopt, ``service.mpc.nlp``),
 The benchmark (I) has two definitions (:data:`BENCHMARKS`): ``best-known``, the best of the MILP, the NLP at the
 MILP's integers and SCIP's MINLP on the nonlinear index (``service.mpc.best_known``), as the paper's (I) is the
 MINLP; and ``milp-linear``, the MILP on the linear index, the definition of earlier reports.
+
+(VII) is the paper's method, the networks' plan checked by the LP. The service then polishes that plan with the
+MILP for up to ``RESCHED_POLISH_S``; (VII-served) is that controller, so the evaluation also measures what an
+operator gets.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import Path
 
 from service.mpc.episode import EpisodeController, milp_controller
 from service.network.case import Network
+from service.settings import Settings
 
 PAPER = {  # docs/model.md section 10: gap mean, max, std (%), CPU mean, max, std (s)
     "I": (0.00, 0.00, 0.00, 196.00, 600.40, 272.50),
@@ -32,11 +37,12 @@ PAPER = {  # docs/model.md section 10: gap mean, max, std (%), CPU mean, max, st
 NO_CASADI = "casadi not installed (pip install '.[nlp]')"
 NO_SCIP = "pyscipopt not installed (pip install '.[minlp]')"
 BENCHMARKS = ("best-known", "milp-linear")
+SERVED_POLISH_S = float(Settings.model_fields["polish_s"].default)  # the service's default polish cap
 
 
 @dataclass(frozen=True)
 class Method:
-    key: str  # I, III, V, VII, VII-topk, VII-forecast, II, IV, VI
+    key: str  # I, III, V, VII, VII-topk, VII-forecast, VII-served, II, IV, VI
     label: str
     kind: str  # milp | learned | nlp (learning + NLP) | minlp | best-known
     time_limit: float = 240.0  # s; (I) best-known: the MILP's limit
@@ -47,6 +53,7 @@ class Method:
     minlp_limit: float = 240.0  # s, SCIP's limit inside (I) best-known
     node_limit: int | None = None  # SCIP's node limit (tests: independent of the machine's load)
     reference_limit: float = 0.0  # CPU s; > 0 (learned methods): every step's state is also solved by the MILP
+    polish_s: float = 0.0  # learned methods: the MILP polish after the LP-checked plan, as the service does (0 = off)
 
     def __post_init__(self):
         if self.reference_limit > 0 and self.kind != "learned":  # an NLP's objective is on the other index
@@ -80,7 +87,8 @@ class Method:
             from service.control.controller import ControlConfig
             from service.learning.ensemble import load_ensemble
 
-            config = ControlConfig(budget_s=self.time_limit, milp_s=self.time_limit, top_k=max(1, self.top_k))
+            config = ControlConfig(budget_s=self.time_limit, milp_s=self.time_limit, top_k=max(1, self.top_k),
+                                   polish_s=self.polish_s)
             learned = closed_loop_controller(network, load_ensemble(Path(str(self.models)), network), config)
             if self.kind == "learned":
                 return learned
@@ -119,4 +127,6 @@ def default_methods(models: str, full_models: str | None, benchmark_limit: float
         Method("VII-topk", f"(VII) parallel top-{top_k}", "learned", step, models=models, top_k=top_k),
         Method("VII-forecast", "(VII) forecast = expectation, plant sampled", "learned", step, models=models,
                forecast="expected"),
+        Method("VII-served", f"(VII) as served: then the MILP polish, {SERVED_POLISH_S:g} s", "learned", step,
+               models=models, polish_s=SERVED_POLISH_S),
     ]

@@ -277,9 +277,9 @@ def test_a_row_names_every_target_it_misses_with_its_figure():
     """The open-loop targets hold only inside the trained demand range; closed loop and feasibility everywhere."""
     from service.evaluation.daypart import Row, Targets
 
-    good = Row("nominal", "30-59", 10, 0.1, 1.5, 0.05, 0.5, 0.01, 1.0, 0.1)
+    good = Row("nominal", "VII", "30-59", 10, 0.1, 1.5, 0.05, 0.5, 0.01, 1.0, 0.1)
     assert good.misses(Targets(), open_loop_held=True) == []
-    bad = Row("edge", "140-169", 10, 0.25, 2.5, 0.2, 3.0, 0.01, 0.99, 0.1)
+    bad = Row("edge", "VII", "140-169", 10, 0.25, 2.5, 0.2, 3.0, 0.01, 0.99, 0.1)
     assert bad.misses(Targets(), open_loop_held=False) == ["closed mean 0.250 > 0.2", "closed max 2.500 > 2",
                                                            "feasible 99.0 % < 99.5 %"]
     assert bad.misses(Targets(), open_loop_held=True)[2:4] == ["open mean 0.200 > 0.1", "open max 3.000 > 1"]
@@ -294,18 +294,21 @@ def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny
     bins = [(0, 20), (20, 200)]
     seeds = seeds_by_bin(tiny, 1000, 1, bins)
     methods = [Method("I", "(I) benchmark", "milp", 60.0, 1e-4),
-               Method("VII", "(VII) learning + LP", "learned", 60.0, models=str(tiny_models), reference_limit=30.0)]
+               Method("VII", "(VII) learning + LP", "learned", 60.0, models=str(tiny_models), reference_limit=30.0),
+               Method("VII-served", "(VII) as served", "learned", 60.0, models=str(tiny_models), polish_s=1.0)]
     for name, demand in (("nominal", Demand()), ("edge", Demand("constant", 1.5, 1.5))):
         evaluate("tiny", methods, seeds, steps=2, horizon=10, out=tmp_path / name, progress=False, demand=demand)
     args = ["evaluate", "--report-only", "--case", "tiny", "--s0-bins", "0:20,20:200", "--episodes", "1",
-            "--seed", "1000", "--horizon", "10", "--steps", "2", "--benchmark", "milp-linear", "--methods", "I,VII",
+            "--seed", "1000", "--horizon", "10", "--steps", "2", "--benchmark", "milp-linear", "--methods", "I,VII,VII-served",
             "--models", str(tiny_models), "--open-loop-limit", "30", "--settings", "nominal,edge",
             "--open-loop-targets", "nominal", "--out", str(tmp_path)]
     assert main(args) == 0
     text = (tmp_path / "report.md").read_text()
-    rows = [line for line in text.splitlines() if line.startswith("| [")]
-    assert len(rows) == 4 and {r.split("|")[2].strip() for r in rows} == {"0-19", "20-199"}
-    assert "Steps in all: 8." in text and "demand constant 1.5-1.5" in (tmp_path / "edge" / "report.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| VII | [")]
+    assert len(rows) == 4 and {r.split("|")[3].strip() for r in rows} == {"0-19", "20-199"}
+    served = [line for line in text.splitlines() if line.startswith("| VII-served | [")]
+    assert len(served) == 4 and all(r.split("|")[7].strip() == "nan" for r in served)  # no open loop asked for
+    assert "Steps in all: 16." in text and "demand constant 1.5-1.5" in (tmp_path / "edge" / "report.md").read_text()
     assert (tmp_path / "targets_by_part_of_day.png").stat().st_size > 5_000
     with pytest.raises(SystemExit, match="--settings goes with --report-only"):
         main([a for a in args if a != "--report-only"])
