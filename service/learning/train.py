@@ -119,16 +119,21 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
     memory (:func:`same_memory`).
 
     An existing preparation of the same data is kept; one of other data is refused while runs exist,
-    because those runs were trained on its split and normalisation.
+    because those runs were trained on its split and normalisation. A preparation whose arrays are missing (git
+    keeps a sweep's runs and prepared.json, not its derivable ``prepared.npz`` of tens of MB) has them rebuilt
+    from the data, and is refused if they no longer give the same split and normaliser.
     """
     rec = load_records(data, state, max_gap)
     man = rec["manifest"]
+    kept = None
     if (out / "prepared.json").exists():
         old = json.loads((out / "prepared.json").read_text())
         if (old["dataset"]["hash"] == dataset_hash(man) and old.get("state", "reduced") == state
                 and old["dataset"].get("max_gap") == max_gap and ("memory" in old) == memory_of_reduced):
-            return old
-        if any((out / "runs").glob("*/config.json")):
+            if (out / "prepared.npz").exists():
+                return old
+            kept = old
+        elif any((out / "runs").glob("*/config.json")):
             raise ValueError(f"{out}: its runs were trained on dataset {old['dataset']['hash'][:12]}, "
                              f"the data is now {dataset_hash(man)[:12]}; use a new --out")
     net = load_case(man["case"])
@@ -163,6 +168,9 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
         info["memory"] = memory
     if info["input_dim"] != dimension(net, s["horizon"], state, reduction):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
+    if kept is not None and any(json.loads(json.dumps(info[k])) != kept[k] for k in ("split", "normaliser", "records")):
+        (out / "prepared.npz").unlink()
+        raise ValueError(f"{out}: the data no longer give the split and normaliser its runs were trained on")
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
     return info

@@ -187,3 +187,24 @@ def test_full_state_at_the_memory_of_the_reduced_state(tiny_data, tiny, tmp_path
     assert np.array_equal(thinned, same_memory(part, 3, 10))  # seeded
     with pytest.raises(ValueError, match="full-state training set only"):
         prepare(tiny_data, tmp_path / "r", state="reduced", memory_of_reduced=True)
+
+
+def test_a_preparation_without_its_arrays_rebuilds_them_from_the_data(tiny_data, tmp_path):
+    """git keeps a sweep's runs and prepared.json, not the derivable prepared.npz: a resumed sweep rebuilds the
+    same arrays, and refuses when the rebuilt split no longer matches the one its runs were trained on."""
+    from service.learning.train import prepare
+
+    out = tmp_path / "prep"
+    info = prepare(tiny_data, out)
+    with np.load(out / "prepared.npz") as z:
+        before = {k: z[k].copy() for k in z.files}
+    (out / "prepared.npz").unlink()
+    assert prepare(tiny_data, out) == json.loads((out / "prepared.json").read_text()) == info
+    with np.load(out / "prepared.npz") as z:
+        assert all(np.array_equal(before[k], z[k]) for k in before)
+    (out / "prepared.npz").unlink()
+    tampered = info | {"split": {k: v[::-1] for k, v in info["split"].items()}}
+    (out / "prepared.json").write_text(json.dumps(tampered))
+    with pytest.raises(ValueError, match="no longer give the split"):
+        prepare(tiny_data, out)
+    assert not (out / "prepared.npz").exists()
