@@ -56,6 +56,8 @@ class Row:
             checks += [("open mean", self.open_mean, targets.open_loop_mean),
                        ("open max", self.open_max, targets.open_loop_max)]
         out = [f"{name} {value:.3f} > {limit:g}" for name, value, limit in checks if value > limit]
+        if open_loop_held and np.isnan(self.open_mean):  # a target nobody measured is not met
+            out.append("open loop not measured")
         if self.feasible < targets.feasible:
             out.append(f"feasible {100 * self.feasible:.1f} % < {100 * targets.feasible:g} %")
         return out

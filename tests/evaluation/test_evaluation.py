@@ -283,6 +283,9 @@ def test_a_row_names_every_target_it_misses_with_its_figure():
     assert bad.misses(Targets(), open_loop_held=False) == ["closed mean 0.250 > 0.2", "closed max 2.500 > 2",
                                                            "feasible 99.0 % < 99.5 %"]
     assert bad.misses(Targets(), open_loop_held=True)[2:4] == ["open mean 0.200 > 0.1", "open max 3.000 > 1"]
+    unmeasured = Row("nominal", "VII", "30-59", 10, 0.1, 1.5, float("nan"), float("nan"), float("nan"), 1.0, 0.1)
+    assert unmeasured.misses(Targets(), open_loop_held=True) == ["open loop not measured"]
+    assert unmeasured.misses(Targets(), open_loop_held=False) == []
 
 
 def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny_models, tmp_path, monkeypatch):
