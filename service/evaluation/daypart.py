@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from service.evaluation.report import REFERENCE, in_bin, save_figure, statistics
+from service.evaluation.report import REFERENCE, BinFigures, by_bin, save_figure
 
 
 @dataclass(frozen=True)
@@ -32,51 +32,18 @@ class Targets:
     feasible: float = 0.995
 
 
-@dataclass(frozen=True)
-class Row:
-    """One (setting, bin) of one method: the figures of the table, ``nan`` where nothing was measured."""
-
-    setting: str
-    method: str
-    part: str
-    steps: int
-    closed_mean: float
-    closed_max: float
-    open_mean: float
-    open_max: float
-    certified_max: float
-    feasible: float
-    cpu_mean: float
-
-    def misses(self, targets: Targets, open_loop_held: bool) -> list[str]:
-        """The targets this row misses, each with the figure and the limit, e.g. ``closed max 2.41 > 2``."""
-        checks = [("closed mean", self.closed_mean, targets.closed_loop_mean),
-                  ("closed max", self.closed_max, targets.closed_loop_max)]
-        if open_loop_held:
-            checks += [("open mean", self.open_mean, targets.open_loop_mean),
-                       ("open max", self.open_max, targets.open_loop_max)]
-        out = [f"{name} {value:.3f} > {limit:g}" for name, value, limit in checks if value > limit]
-        if open_loop_held and np.isnan(self.open_mean):  # a target nobody measured is not met
-            out.append("open loop not measured")
-        if self.feasible < targets.feasible:
-            out.append(f"feasible {100 * self.feasible:.1f} % < {100 * targets.feasible:g} %")
-        return out
-
-
-def rows(setting: str, results: dict[str, list[dict]], bins: list[tuple[int, int]], key: str) -> list[Row]:
-    """Method ``key``'s figures per s0 bin of one setting's results (each step by its own window start)."""
-    out = []
-    for lo, hi in bins:
-        stats = statistics(part) if REFERENCE in (part := in_bin(results, lo, hi)) else {}
-        if key not in stats:
-            out.append(Row(setting, key, f"{lo}-{hi - 1}", 0, *[float("nan")] * 7))
-            continue
-        st, nan = stats[key], {"mean": float("nan"), "max": float("nan")}
-        ol = st.get("open_loop", {})
-        out.append(Row(setting, key, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
-                       ol.get("gap", nan)["mean"], ol.get("gap", nan)["max"],
-                       ol.get("reference_certified_max", float("nan")), st["feasible_before_fallback"],
-                       st["time"]["mean"]))
+def misses(figures: BinFigures, targets: Targets, open_loop_held: bool) -> list[str]:
+    """The targets these figures miss, each with the figure and the limit, e.g. ``closed max 2.41 > 2``."""
+    checks = [("closed mean", figures.closed_mean, targets.closed_loop_mean),
+              ("closed max", figures.closed_max, targets.closed_loop_max)]
+    if open_loop_held:
+        checks += [("open mean", figures.open_mean, targets.open_loop_mean),
+                   ("open max", figures.open_max, targets.open_loop_max)]
+    out = [f"{name} {value:.3f} > {limit:g}" for name, value, limit in checks if value > limit]
+    if open_loop_held and np.isnan(figures.open_mean):  # a target nobody measured is not met
+        out.append("open loop not measured")
+    if figures.feasible < targets.feasible:
+        out.append(f"feasible {100 * figures.feasible:.1f} % < {100 * targets.feasible:g} %")
     return out
 
 
@@ -85,7 +52,8 @@ def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: 
     """``root/report.md`` and ``root/targets_by_part_of_day.png`` from each setting's results (its directory
     ``root/<setting>`` has its own report): every method but (I), each against the targets."""
     keys = list(dict.fromkeys(k for results in settings.values() for k in results if k != REFERENCE))
-    table = [r for key in keys for name, results in settings.items() for r in rows(name, results, bins, key)]
+    figures = {name: by_bin(results, bins, keys) for name, results in settings.items()}
+    table = [(name, f) for key in keys for name in settings for f in figures[name] if f.method == key]
     lines = [f"# Evaluation by part of the day: {', '.join(keys)} under {len(settings)} demand settings", "",
              f"Per setting and s0 bin (each step by its own window start): the closed-loop gap per step against (I) "
              f"on the nonlinear index, the open-loop gap against the MILP (1e-4) on the same state on the linear "
@@ -97,12 +65,12 @@ def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: 
              "| method | setting | s0 bin | steps | closed-loop mean % | max % | open-loop mean % | max % | "
              "reference certified max % | feasible | CPU mean s | targets |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in table:
-        verdict = "no steps" if r.steps == 0 else ("; ".join(r.misses(targets, r.setting in inside)) or "met")
-        lines.append(f"| {r.method} | [{r.setting}]({r.setting}/report.md) | {r.part} | {r.steps} | {r.closed_mean:.3f} | "
-                     f"{r.closed_max:.3f} | {r.open_mean:.3f} | {r.open_max:.3f} | {r.certified_max:.3f} | "
-                     f"{100 * r.feasible:.1f} % | {r.cpu_mean:.3f} | {verdict} |")
-    lines += ["", f"Steps in all: {sum(r.steps for r in table)}.", "",
+    for name, f in table:
+        verdict = "no steps" if f.steps == 0 else ("; ".join(misses(f, targets, name in inside)) or "met")
+        lines.append(f"| {f.method} | [{name}]({name}/report.md) | {f.part} | {f.steps} | {f.closed_mean:.3f} | "
+                     f"{f.closed_max:.3f} | {f.open_mean:.3f} | {f.open_max:.3f} | {f.certified_max:.3f} | "
+                     f"{100 * f.feasible:.1f} % | {f.cpu_mean:.3f} | {verdict} |")
+    lines += ["", f"Steps in all: {sum(f.steps for _, f in table)}.", "",
               "![targets by part of the day](targets_by_part_of_day.png)", ""]
     _plot(table, [(k, name) for k in keys for name in settings], [f"{lo}-{hi - 1}" for lo, hi in bins], targets,
           root)
@@ -111,7 +79,7 @@ def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: 
     return path
 
 
-def _plot(table: list[Row], groups: list[tuple[str, str]], parts: list[str], targets: Targets, root: Path) -> Path:
+def _plot(table: list[tuple[str, BinFigures]], groups: list[tuple[str, str]], parts: list[str], targets: Targets, root: Path) -> Path:
     """Mean and max gap per bin, one bar per (method, setting), with the targets as lines."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     width = 0.8 / max(len(groups), 1)
@@ -121,7 +89,7 @@ def _plot(table: list[Row], groups: list[tuple[str, str]], parts: list[str], tar
             ("open loop: gap to the MILP on the same state, %", "open_mean", "open_max",
              (targets.open_loop_mean, targets.open_loop_max))]):
         for i, (key, name) in enumerate(groups):
-            mine = {r.part: r for r in table if (r.method, r.setting) == (key, name)}
+            mine = {f.part: f for setting, f in table if (f.method, setting) == (key, name)}
             x = np.arange(len(parts)) + (i - (len(groups) - 1) / 2) * width
             ax.bar(x, [getattr(mine[p], mean) for p in parts], width * 0.9, color=f"C{i}", label=f"{key} {name} mean")
             ax.scatter(x, [getattr(mine[p], top) for p in parts], color=f"C{i}", marker="v", zorder=3,

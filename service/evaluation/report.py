@@ -8,6 +8,7 @@ run may give (I) fewer episodes than the others (its steps are the expensive one
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -76,27 +77,57 @@ def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[d
     return out
 
 
+@dataclass(frozen=True)
+class BinFigures:
+    """One method's figures in one s0 bin (each step by its own window start), ``nan`` where none were measured:
+    per-step gap to (I) (closed loop, nonlinear index), the open-loop gap (linear index, against the MILP on its
+    own states) with the reference's certified gap at worst, feasibility before fallback and CPU per step."""
+
+    method: str
+    part: str
+    steps: int
+    closed_mean: float
+    closed_max: float
+    open_mean: float
+    open_max: float
+    certified_max: float
+    feasible: float
+    cpu_mean: float
+
+
+def by_bin(results: dict[str, list[dict]], bins: list[tuple[int, int]], keys: list[str]) -> list[BinFigures]:
+    """Bin by bin, the figures of each method in ``keys`` (no steps where the bin has none of it or of (I))."""
+    nan, out = float("nan"), []
+    for lo, hi in bins:
+        part = in_bin(results, lo, hi)
+        stats = statistics(part) if REFERENCE in part else {}
+        for key in keys:
+            if key not in stats:
+                out.append(BinFigures(key, f"{lo}-{hi - 1}", 0, *[nan] * 7))
+                continue
+            st, ol = stats[key], stats[key].get("open_loop")
+            out.append(BinFigures(key, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
+                                  ol["gap"]["mean"] if ol else nan, ol["gap"]["max"] if ol else nan,
+                                  ol["reference_certified_max"] if ol else nan, st["feasible_before_fallback"],
+                                  st["time"]["mean"]))
+    return out
+
+
 def bin_table(results: dict[str, list[dict]], methods: list[Method], bins: list[tuple[int, int]]) -> str:
-    """Per part of the day (s0 bin): steps, per-step gap to (I) (closed loop, nonlinear index), the open-loop gap
-    where a method has one (linear index, against the MILP on its own states; the reference's certified gap at
-    worst beside it), feasibility before fallback and CPU per step."""
+    """Per part of the day (s0 bin), every method's :class:`BinFigures`."""
     lines = ["| s0 bin | method | steps | closed-loop gap mean % | max % | open-loop gap mean % | max % | "
              "reference certified gap max % | feasible before fallback | CPU mean s |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    figures = by_bin(results, bins, [m.key for m in methods])
     for lo, hi in bins:
-        part = in_bin(results, lo, hi)
-        if REFERENCE not in part:
+        mine = [f for f in figures if f.part == f"{lo}-{hi - 1}" and f.steps]
+        if not mine:
             lines.append(f"| {lo}-{hi - 1} | – | 0 | | | | | | | |")
-            continue
-        stats = statistics(part)
-        for m in methods:
-            if m.key in stats:
-                st, g = stats[m.key], stats[m.key]["gap_step"]
-                ol = st.get("open_loop")
-                opened = (f"{ol['gap']['mean']:.3f} | {ol['gap']['max']:.3f} | {ol['reference_certified_max']:.3f}"
-                          if ol else "– | – | –")
-                lines.append(f"| {lo}-{hi - 1} | {m.key} | {st['steps']} | {g['mean']:.2f} | {g['max']:.2f} | "
-                             f"{opened} | {100 * st['feasible_before_fallback']:.1f} % | {st['time']['mean']:.3f} |")
+        for f in mine:
+            opened = ("– | – | –" if np.isnan(f.open_mean)
+                      else f"{f.open_mean:.3f} | {f.open_max:.3f} | {f.certified_max:.3f}")
+            lines.append(f"| {f.part} | {f.method} | {f.steps} | {f.closed_mean:.2f} | {f.closed_max:.2f} | "
+                         f"{opened} | {100 * f.feasible:.1f} % | {f.cpu_mean:.3f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -152,8 +152,6 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
         memory = {"reduced_dim": dims["reduced"], "full_dim": dims["full"],
                   "train_points_all": int(np.isin(part, (0, UNUSED)).sum()), "train_points": int((part == 0).sum())}
     norm = Normaliser.fit(rec["x"][part == 0])
-    out.mkdir(parents=True, exist_ok=True)
-    np.savez(out / "prepared.npz", x=norm(rec["x"]), y=rec["y"], part=part)
     info = {"case": man["case"], "case_digest": net.digest, "horizon": s["horizon"], "state": state,
             "reduction": {"segments": s["segments"], "segment_length": s["segment_length"]},
             "input_dim": int(rec["x"].shape[1]), "steps": int(rec["y"].shape[2]),
@@ -169,8 +167,9 @@ def prepare(data: Path | Sequence[Path], out: Path, state: Kind = "reduced", max
     if info["input_dim"] != dimension(net, s["horizon"], state, reduction):
         raise ValueError(f"{_names(data)}: state dimension {info['input_dim']} does not fit the case and reduction settings")
     if kept is not None and any(json.loads(json.dumps(info[k])) != kept[k] for k in ("split", "normaliser", "records")):
-        (out / "prepared.npz").unlink()
         raise ValueError(f"{out}: the data no longer give the split and normaliser its runs were trained on")
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "prepared.npz", x=norm(rec["x"]), y=rec["y"], part=part)
     (out / "prepared.json").write_text(json.dumps(info))
     _prepared.cache_clear()
     return info

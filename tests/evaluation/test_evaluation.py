@@ -275,17 +275,18 @@ def test_a_learned_method_gets_an_open_loop_gap_on_every_step(tiny, tiny_models,
 
 def test_a_row_names_every_target_it_misses_with_its_figure():
     """The open-loop targets hold only inside the trained demand range; closed loop and feasibility everywhere."""
-    from service.evaluation.daypart import Row, Targets
+    from service.evaluation.daypart import Targets, misses
+    from service.evaluation.report import BinFigures
 
-    good = Row("nominal", "VII", "30-59", 10, 0.1, 1.5, 0.05, 0.5, 0.01, 1.0, 0.1)
-    assert good.misses(Targets(), open_loop_held=True) == []
-    bad = Row("edge", "VII", "140-169", 10, 0.25, 2.5, 0.2, 3.0, 0.01, 0.99, 0.1)
-    assert bad.misses(Targets(), open_loop_held=False) == ["closed mean 0.250 > 0.2", "closed max 2.500 > 2",
+    good = BinFigures("VII", "30-59", 10, 0.1, 1.5, 0.05, 0.5, 0.01, 1.0, 0.1)
+    assert misses(good, Targets(), open_loop_held=True) == []
+    bad = BinFigures("VII", "140-169", 10, 0.25, 2.5, 0.2, 3.0, 0.01, 0.99, 0.1)
+    assert misses(bad, Targets(), open_loop_held=False) == ["closed mean 0.250 > 0.2", "closed max 2.500 > 2",
                                                            "feasible 99.0 % < 99.5 %"]
-    assert bad.misses(Targets(), open_loop_held=True)[2:4] == ["open mean 0.200 > 0.1", "open max 3.000 > 1"]
-    unmeasured = Row("nominal", "VII", "30-59", 10, 0.1, 1.5, float("nan"), float("nan"), float("nan"), 1.0, 0.1)
-    assert unmeasured.misses(Targets(), open_loop_held=True) == ["open loop not measured"]
-    assert unmeasured.misses(Targets(), open_loop_held=False) == []
+    assert misses(bad, Targets(), open_loop_held=True)[2:4] == ["open mean 0.200 > 0.1", "open max 3.000 > 1"]
+    unmeasured = BinFigures("VII", "30-59", 10, 0.1, 1.5, float("nan"), float("nan"), float("nan"), 1.0, 0.1)
+    assert misses(unmeasured, Targets(), open_loop_held=True) == ["open loop not measured"]
+    assert misses(unmeasured, Targets(), open_loop_held=False) == []
 
 
 def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny_models, tmp_path, monkeypatch):
