@@ -134,18 +134,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"runs written under {args.out}/runs; no report without (I): rerun with I in --methods "
               "(add --report-only to run nothing)")
         return 0
-    path = _report(args, methods, seeds, results, demand, args.out, machine)
+    path = _report(args, methods, results, demand, args.out, machine)
     print(path.read_text())
     return 0
 
 
-def _report(args: argparse.Namespace, methods: list, seeds: list[int], results: dict, demand: Demand, out: Path,
-            machine: str) -> Path:
+def _report(args: argparse.Namespace, methods: list, results: dict, demand: Demand, out: Path, machine: str) -> Path:
     """One directory's report.md, results.json, plots and scale.json."""
     from service.evaluation.report import write_report
 
     wanted = args.methods.split(",")
-    scale = {"case": args.case, "episodes": len(seeds), "steps per episode": args.steps,
+    # episodes and steps as run: a setting reported with a larger --episodes than it ran counts what it holds
+    scale = {"case": args.case, "episodes": len(results["I"]), "steps per episode": args.steps,
              **({"s0 bins": [f"{lo}-{hi - 1}" for lo, hi in args.s0_bins]} if args.s0_bins else {}),
              "demand": f"{demand.mode} {demand.low:g}-{demand.high:g}" if demand.mode != "nominal" else "nominal",
              "steps run": sum(len(r["steps"]) for r in results["I"]), "horizon": args.horizon,
@@ -167,7 +167,7 @@ def _summarise(args: argparse.Namespace, methods: list, seeds: list[int], machin
         results = collect(args.out / name, methods, seeds, partial=True)
         if "I" not in results:
             raise SystemExit(f"--settings: no run of (I) under {args.out / name}/runs")
-        _report(args, methods, seeds, results, Demand(**results["I"][0]["demand"]), args.out / name, machine)
+        _report(args, methods, results, Demand(**results["I"][0]["demand"]), args.out / name, machine)
         settings[name] = results
     path = write_summary(args.out, settings, args.s0_bins, args.open_loop_targets)
     print(path.read_text())

@@ -24,7 +24,7 @@ REFERENCE = "I"
 
 def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     """Per method: gap per episode and per step against (I), control time, feasibility and fallback shares."""
-    ref = {r["seed"]: r for r in results[REFERENCE]}
+    ref = {r["seed"]: r for r in results.get(REFERENCE, [])}  # none in a part of the day no episode reached
     out = {}
     for key, runs in results.items():
         ep_gap, step_gap, times, walls, sources, open_loops = [], [], [], [], [], []

@@ -245,6 +245,8 @@ def test_the_report_gives_each_part_of_the_day_its_own_rows(tiny, tmp_path):
         assert all(st["s0"] >= cut for r in high[key] for st in r["steps"])
     text = write_report(results, methods, tmp_path, {"case": "tiny"}, bins).read_text()
     assert "By part of the day" in text and f"| {cut}-9999 | III |" in text
+    # a part of the day no episode reached (e.g. a setting run on fewer bins than reported) has no rows, no error
+    write_report(results, methods, tmp_path, {"case": "tiny"}, bins + [(10_000, 20_000)])
 
 
 def test_a_learned_method_gets_an_open_loop_gap_on_every_step(tiny, tiny_models, tmp_path):
@@ -314,5 +316,9 @@ def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny
     assert len(served) == 4 and all(r.split("|")[7].strip() == "nan" for r in served)  # no open loop asked for
     assert "Steps in all: 16." in text and "demand constant 1.5-1.5" in (tmp_path / "edge" / "report.md").read_text()
     assert (tmp_path / "targets_by_part_of_day.png").stat().st_size > 5_000
+    more = ["2" if i and args[i - 1] == "--episodes" else a for i, a in enumerate(args)]
+    assert main(more) == 0  # a larger --episodes than ran: each report counts the episodes its setting holds
+    assert json.loads((tmp_path / "edge" / "scale.json").read_text())["episodes"] == len(seeds) == 2
+    assert "Steps in all: 16." in (tmp_path / "report.md").read_text()
     with pytest.raises(SystemExit, match="--settings goes with --report-only"):
         main([a for a in args if a != "--report-only"])
