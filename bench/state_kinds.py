@@ -151,7 +151,8 @@ def plot(result: dict, path: Path) -> None:
             b.bar(np.arange(len(PARTS)) + k * width, [r["anytime"][p]["mean"] for p in PARTS], width, label=r["name"])
     b.set_xticks(np.arange(len(PARTS)) + width * (len(result["entries"]) - 1) / 2, PARTS)
     b.set(ylabel="open-loop gap to the optimum, mean %", title="ensembles, polish off (30 held-out states)")
-    b.legend()
+    if any("anytime" in r for r in result["entries"]):
+        b.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
