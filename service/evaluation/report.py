@@ -24,7 +24,7 @@ REFERENCE = "I"
 
 def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
     """Per method: gap per episode and per step against (I), control time, feasibility and fallback shares."""
-    ref = {r["seed"]: r for r in results.get(REFERENCE, [])}  # none in a part of the day no episode reached
+    ref = {r["seed"]: r for r in results[REFERENCE]}
     out = {}
     for key, runs in results.items():
         ep_gap, step_gap, times, walls, sources, open_loops = [], [], [], [], [], []
@@ -77,6 +77,13 @@ def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[d
     return out
 
 
+def bin_statistics(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, dict]:
+    """:func:`statistics` of the steps in ``[lo, hi)``; empty where (I) has none there (a part of the day no
+    episode reached), since every gap is against (I)."""
+    part = in_bin(results, lo, hi)
+    return statistics(part) if REFERENCE in part else {}
+
+
 @dataclass(frozen=True)
 class BinFigures:
     """One method's figures in one s0 bin (each step by its own window start), ``nan`` where none were measured:
@@ -99,8 +106,7 @@ def by_bin(results: dict[str, list[dict]], bins: list[tuple[int, int]], keys: li
     """Bin by bin, the figures of each method in ``keys`` (no steps where the bin has none of it or of (I))."""
     nan, out = float("nan"), []
     for lo, hi in bins:
-        part = in_bin(results, lo, hi)
-        stats = statistics(part) if REFERENCE in part else {}
+        stats = bin_statistics(results, lo, hi)
         for key in keys:
             if key not in stats:
                 out.append(BinFigures(key, f"{lo}-{hi - 1}", 0, *[nan] * 7))
@@ -191,8 +197,8 @@ def plots(stats: dict[str, dict], results: dict[str, list[dict]], out: Path) -> 
 
 def bin_plot(results: dict[str, list[dict]], bins: list[tuple[int, int]], out: Path) -> Path:
     """Per part of the day, every method's per-step gaps: closed loop against (I), and open loop where it exists."""
-    parts = [(f"{lo}-{hi - 1}", statistics(in_bin(results, lo, hi))) for lo, hi in bins]
-    parts = [(name, st) for name, st in parts if st and REFERENCE in st]
+    parts = [(f"{lo}-{hi - 1}", bin_statistics(results, lo, hi)) for lo, hi in bins]
+    parts = [(name, st) for name, st in parts if st]
     keys = [k for k in results if k != REFERENCE]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     for ax, (title, values) in zip(axes, [
