@@ -20,7 +20,7 @@ Run::
     python -m bench.state_kinds \\
       --entry reduced training/reduced-20k runs/models-grid bench/results/anytime-state-reduced.json \\
       --entry "full, same memory" training/full-memory-20k runs/models-full-memory-20k bench/results/... \\
-      --entry "full, same count" training/full-count-20k runs/models-full-count-20k bench/results/... \
+      --entry "full, same count" training/full-count-20k runs/models-full-count-20k bench/results/... \\
       --closed-loop reduced docs/results/evaluation-daypart/state-kinds/reduced VII ...
 
 The first entry is the reduced one the others are paired with. Writes bench/results/state-kinds.json, .md and
