@@ -30,8 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from service.control.controller import ControlConfig, Controller
-from service.evaluation.run import seeds_by_bin
-from service.mpc.episode import EpisodeSpec, scenario
+from service.mpc.episode import EpisodeSpec, scenario, seeds_by_bin
 from service.mpc.plant import Plant
 from service.mpc.solve import solve_milp
 from service.mpc.state import MpcState

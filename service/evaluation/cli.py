@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from service.evaluation.methods import BENCHMARKS  # plain data: no offline extra needed to register
 from service.learning.parallel import BACKENDS, make_executor
+from service.mpc.cli import s0_bins
 from service.network.demand import SCALINGS
 from service.network.loader import load_case
 
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--seed", type=int, default=500_000, help="first episode seed (disjoint from training seeds)")
     p.add_argument("--horizon", type=int, default=40)
-    p.add_argument("--s0-bins", default=None, type=_bins,
+    p.add_argument("--s0-bins", default=None, type=s0_bins,
                    help="parts of the day as start-window bins LO:HI,... (e.g. 30:60,60:100,100:140,140:170): "
                         "--episodes episodes starting in each, the first seeds from --seed on")
     p.add_argument("--demand", choices=SCALINGS, default="nominal",
@@ -66,22 +67,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _bins(text: str) -> list[tuple[int, int]]:
-    try:
-        bins = [(int(lo), int(hi)) for lo, hi in (b.split(":") for b in text.split(","))]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"bad value {text!r} (expected LO:HI,... e.g. 30:60,60:100)") from None
-    if any(lo >= hi for lo, hi in bins):
-        raise argparse.ArgumentTypeError(f"bad value {text!r}: every bin needs LO < HI")
-    return bins
-
-
 def run(args: argparse.Namespace) -> int:
     # The offline extra (matplotlib, tqdm) is imported here, not at registration, so `resched serve` runs without it.
     from service.evaluation.methods import default_methods
-    from service.evaluation.run import Demand, collect, evaluate, seeds_by_bin
+    from service.evaluation.run import Demand, collect, evaluate
     from service.evaluation.scaling import scaling
     from service.evaluation.scaling_report import write_scaling
+    from service.mpc.episode import seeds_by_bin
 
     args.out.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.machine()}, {__import__('os').cpu_count()} cores"

@@ -1,8 +1,8 @@
 """Every method on the same closed-loop episodes, one resumable job per (method, episode).
 
 Episodes are drawn by seed (``EpisodeSpec.draw``): the same start state, depot stocks and demand
-realisation for every method. :func:`seeds_by_bin` picks the seeds whose start falls in given s0 bins (parts of
-the day), and a :class:`Demand` scales the expected rates of plant and forecast alike, per line and seed
+realisation for every method. :func:`service.mpc.episode.seeds_by_bin` picks the seeds whose start falls in
+given s0 bins (parts of the day), and a :class:`Demand` scales the expected rates of plant and forecast alike, per line and seed
 (``network.demand.draw_scaling``): nominal, or multipliers inside or at the edge of a training range. Each finished job is a JSON file under ``DIR/runs``; a rerun skips it. While a
 job runs, its steps so far are in ``DIR/runs/<key>-<seed>.partial.json`` (rewritten after every step), so a
 run stopped before an episode ends still has its steps: ``collect(..., partial=True)`` reports them.
@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from service.control.polish import Quality
 from service.evaluation.methods import Method
+from service.learning.open_loop import REFERENCE_GAP
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, StepRecord, episode
 from service.mpc.solve import solve_milp
@@ -50,30 +51,6 @@ class Demand:
     def scaling(self, network: Network, seed: int):
         return None if self.mode == "nominal" else draw_scaling(network, seed, self.low, self.high, self.mode,
                                                                 self.step)
-
-
-def seeds_by_bin(network: Network, first: int, per_bin: int, bins: list[tuple[int, int]]) -> list[int]:
-    """``per_bin`` episode seeds from ``first`` on whose start s0 lies in each ``[lo, hi)`` bin, bin by bin.
-
-    Episodes start anywhere in the day, so held-out episodes of a part of the day are found by drawing seeds in
-    order and keeping those that fall in it (a pure function of the arguments: every method and rerun gets the
-    same seeds)."""
-    if per_bin < 1 or not bins or any(lo >= hi for lo, hi in bins):
-        raise ValueError(f"s0 bins: bad value {bins} with {per_bin} episodes each (expected lo < hi, >= 1 episode)")
-    found: dict[tuple[int, int], list[int]] = {b: [] for b in bins}
-    seed = first
-    while any(len(v) < per_bin for v in found.values()):
-        if seed - first > 1000 * per_bin * len(bins):
-            raise ValueError(f"s0 bins {bins}: no episode starts in {[b for b, v in found.items() if len(v) < per_bin]}")
-        s0 = EpisodeSpec.draw(network, seed).s0
-        for (lo, hi), v in found.items():
-            if lo <= s0 < hi and len(v) < per_bin:
-                v.append(seed)
-        seed += 1
-    return [s for b in bins for s in found[b]]
-
-
-REFERENCE_GAP = 1e-4  # mip_rel_gap of the open-loop reference
 
 
 def open_loop(network: Network, rec: StepRecord, cpu_limit: float) -> dict:

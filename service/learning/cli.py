@@ -10,6 +10,8 @@ from pathlib import Path
 from service.learning.dataset import DataSettings
 from service.learning.labeller import STARTS
 from service.learning.parallel import BACKENDS, make_executor
+from service.learning.selection import CRITERIA
+from service.mpc.cli import s0_bins
 from service.network.demand import SCALINGS
 
 DEFAULT_GRID = Path(__file__).parent / "grids" / "default.yaml"
@@ -82,14 +84,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     e = sub.add_parser("ensemble", help="ensemble formation (Alg. 2)")
     e_sub = e.add_subparsers(dest="ensemble_command", required=True)
-    s = e_sub.add_parser("select", help="rank trained networks in closed loop and write models/")
+    s = e_sub.add_parser("select", help="rank trained networks in closed loop (or open loop) and write models/")
     s.add_argument("--networks", type=Path, required=True, help="the --out directory of `resched train`")
+    s.add_argument("--criterion", choices=CRITERIA, default="closed-loop",
+                   help="closed-loop: Alg. 2 on --episodes episodes; open-loop: the served plan's gap to the MILP on "
+                        "--states episode starts per s0 bin, nominal and at the training data's multipliers")
+    s.add_argument("--states", type=int, default=5, help="open-loop states per s0 bin and demand")
+    s.add_argument("--s0-bins", type=s0_bins, default=None,
+                   help="open-loop s0 bins LO:HI,... (default: the case's start range in four)")
     s.add_argument("--episodes", type=int, default=10, help="closed-loop episodes per network")
     s.add_argument("--test-episodes", type=int, default=0, help="held-out episodes for the selected ensemble")
     s.add_argument("--steps", type=int, default=30)
     s.add_argument("--size", type=int, default=15, help="|I|, networks kept")
     s.add_argument("--seed", type=int, default=100_000, help="first episode seed (keep clear of the dataset's)")
-    s.add_argument("--time-limit", type=float, default=240.0)
+    s.add_argument("--time-limit", type=float, default=240.0, help="the MILP's limit per step (per state, open loop), s")
     s.add_argument("--reference", type=Path, default=None,
                    help="JSON file that keeps the MILP's closed-loop results per episode across selections")
     s.add_argument("--out", type=Path, default=Path("models"))
@@ -143,7 +151,8 @@ def run_select(args) -> int:
     from service.learning.selection import select
 
     m = select(args.networks, args.out, args.episodes, args.size, args.seed, args.steps, args.test_episodes,
-               args.time_limit, executor=_executor(args), reference=args.reference)
+               args.time_limit, executor=_executor(args), reference=args.reference, criterion=args.criterion,
+               states=args.states, bins=args.s0_bins)
     for n in m["networks"]:
         sc = n["scores"]
         print(f"{n['rank']:>2} {n['name']:<32} gap {100 * sc['mean_gap']:6.2f} % (max {100 * sc['max_gap']:6.2f} %)"

@@ -1,6 +1,7 @@
 """The served ensemble: ordered networks that map a state to candidate integers, and its loader.
 
-This module holds only what serving needs (the :class:`Ensemble` and :func:`load_ensemble`); the manifest
+This module holds what serving needs (the :class:`Ensemble` and :func:`load_ensemble`), and
+:func:`runs_ensemble`, the same from a training directory, for ranking runs before a ``models/`` exists; the manifest
 format is :mod:`service.learning.manifest`, the offline selection (Alg. 2) :mod:`service.learning.selection`.
 An :class:`Ensemble` satisfies :class:`service.control.predictor.Predictor`; the composition root
 (``service.control.registry``'s caller) hands it to the controller, so ``control`` never imports ``learning``.
@@ -63,6 +64,19 @@ def policy(model_json: dict, weights: Path):
     model = Policy(ModelConfig.from_json(model_json))
     model.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
     return model.eval()
+
+
+def runs_ensemble(network: Network, directory: Path, names: list[str]) -> Ensemble:
+    """An in-memory ensemble of trained runs (for closed-loop tests before ``models/`` exists)."""
+    info = json.loads((directory / "prepared.json").read_text())
+    models = []
+    for name in names:
+        cfg = json.loads((directory / "runs" / name / "config.json").read_text())
+        models.append(policy(cfg["model"], directory / "runs" / name / "weights.pt"))
+    manifest = {"version": f"runs:{'+'.join(names)}", "horizon": info["horizon"], "reduction": info["reduction"],
+                "state": info.get("state", "reduced"),
+                "normaliser": info["normaliser"]}
+    return Ensemble(network, manifest, models)
 
 
 def load_ensemble(path: Path, network: Network) -> Ensemble:

@@ -1,4 +1,5 @@
-"""Ensemble selection (paper Alg. 2): rank trained runs by closed-loop gap to the MILP and write the best.
+"""Ensemble selection: rank trained runs (paper Alg. 2: by closed-loop gap to the MILP, or by open-loop gap,
+:mod:`service.learning.open_loop`) and write the best.
 
 Each run is scored through the served controller (:func:`service.control.closed_loop.closed_loop_controller`)
 so selection measures exactly what serving does; this module may import ``control`` (``control`` never
@@ -15,25 +16,12 @@ import numpy as np
 from service.control.closed_loop import closed_loop_controller
 from service.control.controller import ControlConfig
 from service.errors import EpisodeError
-from service.learning.ensemble import Ensemble, policy
+from service.learning import open_loop
+from service.learning.ensemble import runs_ensemble
 from service.learning.manifest import write_models
 from service.learning.parallel import Executor, LocalExecutor
 from service.mpc.episode import EpisodeSpec, episode, milp_controller
-from service.network.case import Network
 from service.network.loader import load_case
-
-
-def runs_ensemble(network: Network, directory: Path, names: list[str]) -> Ensemble:
-    """An in-memory ensemble of trained runs (for closed-loop tests before ``models/`` exists)."""
-    info = json.loads((directory / "prepared.json").read_text())
-    models = []
-    for name in names:
-        cfg = json.loads((directory / "runs" / name / "config.json").read_text())
-        models.append(policy(cfg["model"], directory / "runs" / name / "weights.pt"))
-    manifest = {"version": f"runs:{'+'.join(names)}", "horizon": info["horizon"], "reduction": info["reduction"],
-                "state": info.get("state", "reduced"),
-                "normaliser": info["normaliser"]}
-    return Ensemble(network, manifest, models)
 
 
 def closed_loop_job(job: tuple) -> dict:
@@ -65,16 +53,25 @@ def gaps(costs: list[float], reference: list[float]) -> np.ndarray:
     return (c - r) / np.maximum(np.abs(r), 1e-9)
 
 
+CRITERIA = ("closed-loop", "open-loop")
+
+
 def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: int = 100_000,
            steps: int = 30, test_episodes: int = 0, time_limit: float = 240.0, mip_gap: float = 1e-3,
-           executor: Executor | None = None, progress: bool = True, reference: Path | None = None) -> dict:
-    """Rank every trained run by mean closed-loop gap to the MILP on the same episodes; write the best ``size``.
+           executor: Executor | None = None, progress: bool = True, reference: Path | None = None,
+           criterion: str = "closed-loop", states: int = 5, bins: list[tuple[int, int]] | None = None) -> dict:
+    """Rank every trained run and write the best ``size`` in rank order.
 
-    Selection episodes use seeds ``seed ..`` (not the dataset's); ``test_episodes`` more, after them, score
-    the selected ensemble as a whole on held-out episodes. ``reference`` is a JSON file that keeps the MILP's
-    closed-loop results per episode, so that selecting a second ensemble (e.g. on the full state) on the same
-    episodes does not solve the same MILPs again.
+    ``criterion="closed-loop"`` (Alg. 2) ranks by mean closed-loop gap to the MILP on selection episodes with
+    seeds ``seed ..`` (not the dataset's). ``"open-loop"`` ranks by the served plan's gap to the MILP on
+    ``states`` episode starts per s0 bin (:mod:`service.learning.open_loop`; ``time_limit`` is its reference's
+    limit). Either way ``test_episodes`` more episodes, after the selection episodes, score the selected
+    ensemble as a whole in closed loop on held-out episodes. ``reference`` is a JSON file that keeps the MILP's
+    results per episode (and per open-loop state), so that selecting a second ensemble (e.g. on the full state)
+    on the same episodes does not solve the same MILPs again.
     """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion: bad value {criterion!r} (expected one of {CRITERIA})")
     networks, out = Path(networks), Path(out)
     info = json.loads((networks / "prepared.json").read_text())
     names = sorted(p.name for p in (networks / "runs").iterdir() if (p / "config.json").exists())
@@ -85,17 +82,26 @@ def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: 
     sel_seeds = list(range(seed, seed + episodes))
     test_seeds = list(range(seed + episodes, seed + episodes + test_episodes))
     common = (steps, horizon, time_limit, mip_gap)
-    methods = [("milp",)] + [("runs", str(networks), (n,)) for n in names]
     executor = executor or LocalExecutor(1)
-    milp, *results = _closed_loop(executor, case, methods, sel_seeds, common, progress, "closed-loop tests", reference)
-    scored = []
-    for name, r in zip(names, results):
-        g = gaps(r["costs"], milp["costs"])
-        scored.append((float(g.mean()), name, {"mean_gap": float(g.mean()), "max_gap": float(g.max()),
-                                               "feasible_before_fallback": r["feasible_before_fallback"],
-                                               "seconds_per_step": r["seconds_per_step"]}))
-    scored.sort(key=lambda t: (t[0], t[1]))
-    chosen = scored[:size]
+    if criterion == "open-loop":
+        drawn = open_loop.draw(net, states, demand_range(info), bins)
+        r = open_loop.rank(executor, case, networks, names, drawn, horizon, time_limit, size, reference, progress)
+        chosen = [(s["mean_gap"], s["name"], s) for s in r["ranked"]][:size]
+        record = {"criterion": criterion, "states": r["states"], "served": r["served"], "ranked": r["ranked"]}
+    else:
+        methods = [("milp",)] + [("runs", str(networks), (n,)) for n in names]
+        milp, *results = _closed_loop(executor, case, methods, sel_seeds, common, progress, "closed-loop tests",
+                                      reference)
+        scored = []
+        for name, r in zip(names, results):
+            g = gaps(r["costs"], milp["costs"])
+            scored.append((float(g.mean()), name, {"mean_gap": float(g.mean()), "max_gap": float(g.max()),
+                                                   "feasible_before_fallback": r["feasible_before_fallback"],
+                                                   "seconds_per_step": r["seconds_per_step"]}))
+        scored.sort(key=lambda t: (t[0], t[1]))
+        chosen = scored[:size]
+        record = {"criterion": criterion, "episodes": episodes, "seeds": [seed, seed + episodes - 1],
+                  "steps": steps, "milp_costs": milp["costs"], "ranked": [{"name": n, **s} for _, n, s in scored]}
     held_out = None
     if test_seeds:
         chosen_names = tuple(n for _, n, _ in chosen)
@@ -106,9 +112,14 @@ def select(networks: Path, out: Path, episodes: int = 10, size: int = 15, seed: 
                     "mean_gap": float(g.mean()), "max_gap": float(g.max()),
                     "feasible_before_fallback": ens["feasible_before_fallback"],
                     "seconds_per_step": ens["seconds_per_step"], "milp_seconds_per_step": ref["seconds_per_step"]}
-    return write_models(out, networks, info, chosen, {"episodes": episodes, "seeds": [seed, seed + episodes - 1],
-                        "steps": steps, "milp_costs": milp["costs"], "ranked": [
-                            {"name": n, **s} for _, n, s in scored]}, held_out, net)
+    return write_models(out, networks, info, chosen, record, held_out, net)
+
+
+def demand_range(info: dict) -> tuple[float, float]:
+    """The multipliers the training data spans (``(1, 1)``: nominal demand only, or a preparation before the
+    dataset recorded its demand)."""
+    ranges = [d["range"] for d in info.get("dataset", {}).get("demand", [])] or [[1.0, 1.0]]
+    return float(min(r[0] for r in ranges)), float(max(r[1] for r in ranges))
 
 
 def _closed_loop(executor: Executor, case: str, methods: list[tuple], seeds: list[int], common: tuple,

@@ -12,6 +12,17 @@ from service.network.loader import load_case
 CONTROLLERS = ("milp",)
 
 
+def s0_bins(text: str) -> list[tuple[int, int]]:
+    """``--s0-bins LO:HI,...``: parts of the day as start-window bins (evaluation and selection read them)."""
+    try:
+        bins = [(int(lo), int(hi)) for lo, hi in (b.split(":") for b in text.split(","))]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad value {text!r} (expected LO:HI,... e.g. 30:60,60:100)") from None
+    if any(lo >= hi for lo, hi in bins):
+        raise argparse.ArgumentTypeError(f"bad value {text!r}: every bin needs LO < HI")
+    return bins
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run the MPC in closed loop on the plant simulator")
     p.add_argument("--controller", choices=CONTROLLERS, default="milp")

@@ -73,6 +73,27 @@ class EpisodeSpec:
         return cls(seed=seed, s0=int(rng.integers(lo, hi)), depot=depot)
 
 
+def seeds_by_bin(network: Network, first: int, per_bin: int, bins: list[tuple[int, int]]) -> list[int]:
+    """``per_bin`` episode seeds from ``first`` on whose start s0 lies in each ``[lo, hi)`` bin, bin by bin.
+
+    Episodes start anywhere in the day, so held-out episodes of a part of the day are found by drawing seeds in
+    order and keeping those that fall in it (a pure function of the arguments: every method and rerun gets the
+    same seeds)."""
+    if per_bin < 1 or not bins or any(lo >= hi for lo, hi in bins):
+        raise ValueError(f"s0 bins: bad value {bins} with {per_bin} episodes each (expected lo < hi, >= 1 episode)")
+    found: dict[tuple[int, int], list[int]] = {b: [] for b in bins}
+    seed = first
+    while any(len(v) < per_bin for v in found.values()):
+        if seed - first > 1000 * per_bin * len(bins):
+            raise ValueError(f"s0 bins {bins}: no episode starts in {[b for b, v in found.items() if len(v) < per_bin]}")
+        s0 = EpisodeSpec.draw(network, seed).s0
+        for (lo, hi), v in found.items():
+            if lo <= s0 < hi and len(v) < per_bin:
+                v.append(seed)
+        seed += 1
+    return [s for b in bins for s in found[b]]
+
+
 @dataclass(frozen=True)
 class StepRecord:
     step: int

@@ -198,20 +198,6 @@ def test_an_episode_without_a_schedule_is_kept_and_reported(tiny, tmp_path, monk
     assert stats["III"]["steps"] == 4 and np.isnan(stats["III"]["gap_episode"]["mean"])
 
 
-def test_seeds_by_bin_start_in_their_part_of_the_day(tiny):
-    from service.evaluation.run import seeds_by_bin
-
-    bins = [(0, 20), (20, 200)]
-    seeds = seeds_by_bin(tiny, 1000, 2, bins)
-    assert len(seeds) == 4 and seeds == seeds_by_bin(tiny, 1000, 2, bins)  # a pure function of its arguments
-    s0 = [EpisodeSpec.draw(tiny, s).s0 for s in seeds]
-    assert all(0 <= x < 20 for x in s0[:2]) and all(20 <= x < 200 for x in s0[2:])
-    with pytest.raises(ValueError, match="no episode starts in"):
-        seeds_by_bin(tiny, 1000, 1, [(100_000, 100_001)])
-    with pytest.raises(ValueError, match="s0 bins: bad value"):
-        seeds_by_bin(tiny, 1000, 1, [(5, 5)])
-
-
 def test_an_evaluation_under_scaled_demand_scales_plant_and_forecast(tiny, tmp_path):
     """The same seed under twice the demand serves more passengers: the realised cost moves, and the run records
     the demand so that a resumed run under another demand is refused."""
@@ -295,7 +281,8 @@ def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny
     """`resched evaluate --report-only --settings` reports each setting's directory and one table across them,
     whose rows hold every step of the served controller once."""
     from service.cli import main
-    from service.evaluation.run import Demand, seeds_by_bin
+    from service.evaluation.run import Demand
+    from service.mpc.episode import seeds_by_bin
 
     bins = [(0, 20), (20, 200)]
     seeds = seeds_by_bin(tiny, 1000, 1, bins)

@@ -87,7 +87,7 @@ def test_horizon_mismatch_is_an_ensemble_error(models, tiny):
 def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny, tmp_path):
     import shutil
 
-    from service.learning.selection import runs_ensemble
+    from service.learning.ensemble import runs_ensemble
     from service.learning.train import TrainConfig, train_run
 
     for name in ("prepared.npz", "prepared.json"):  # a private copy: the other tests see exactly two runs
@@ -104,7 +104,7 @@ def test_bf16_training_keeps_float32_weights_the_service_loads(tiny_nets, tiny, 
     an unknown precision is refused before any training."""
     import shutil
 
-    from service.learning.selection import runs_ensemble
+    from service.learning.ensemble import runs_ensemble
     from service.learning.train import TrainConfig, train_run
 
     for name in ("prepared.npz", "prepared.json"):
@@ -135,8 +135,8 @@ def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
 
 def test_networks_on_the_full_state(tiny_data, tiny, tmp_path):
     """Method (V): the same sweep reads the full state; the in-memory ensemble predicts valid plans with it."""
+    from service.learning.ensemble import runs_ensemble
     from service.learning.reduction import dimension
-    from service.learning.selection import runs_ensemble
 
     out = tmp_path / "full"
     runs = sweep(tiny_data, GRIDS / "tiny.yaml", out, progress=False, state="full")
