@@ -33,7 +33,9 @@ from service.network.case import Network
 from service.network.demand import draw_scaling
 from service.network.loader import load_case
 
-SEED = 300_000  # first state seed: clear of the datasets (< 2.3e6 in 1e5 blocks from 2e6), Alg. 2 (1e5), evaluation (5e5, 6e5), anytime (9e5)
+# First state seed: clear of the datasets' seeds (0-1084, 2e6 on), Alg. 2's (1e5 on), the evaluations' (5e5, 6e5 on)
+# and the anytime benchmark's (9e5 on).
+SEED = 300_000
 REFERENCE_GAP = 1e-4  # mip_rel_gap of every open-loop reference (this ranking's and the evaluation's per step)
 
 
