@@ -67,7 +67,8 @@ def draw(network: Network, per_bin: int, demand: tuple[float, float], bins: list
          seed: int = SEED) -> list[Drawn]:
     """``per_bin`` episode starts in each bin, each under nominal demand and, unless ``demand`` is ``(1, 1)``,
     under varying multipliers in ``demand``."""
-    demands = [(1.0, 1.0)] + ([tuple(map(float, demand))] if tuple(demand) != (1.0, 1.0) else [])
+    lo, hi = float(demand[0]), float(demand[1])
+    demands = [(1.0, 1.0)] + ([(lo, hi)] if (lo, hi) != (1.0, 1.0) else [])
     seeds = seeds_by_bin(network, seed, per_bin, bins or default_bins(network))
     return [Drawn(s, d, EpisodeSpec.draw(network, s).s0) for s in seeds for d in demands]
 
@@ -90,7 +91,7 @@ def plans_job(job: tuple) -> dict:
     net = load_case(case)
     state = drawn.state(net, horizon)
     session = LpSession(net, state)
-    objectives = []
+    objectives: list[float | None] = []
     for ints in runs_ensemble(net, Path(directory), list(names)).predict(state):
         try:
             res = session.solve(ints)
