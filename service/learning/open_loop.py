@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -92,7 +93,7 @@ def plans_job(job: tuple) -> dict:
     state = drawn.state(net, horizon)
     session = LpSession(net, state)
     objectives: list[float | None] = []
-    for ints in runs_ensemble(net, Path(directory), list(names)).predict(state):
+    for ints in _ensemble(case, directory, names).predict(state):
         try:
             res = session.solve(ints)
         except ValueError:  # a prediction of the wrong shape: served, that member is skipped
@@ -101,6 +102,17 @@ def plans_job(job: tuple) -> dict:
         objectives.append(res.objective if res.status.feasible else None)
     fb = session.solve(keep_order(net, horizon))
     return {"objectives": objectives, "fallback": fb.objective if fb.status.feasible else None}
+
+
+@lru_cache(maxsize=1)
+def _ensemble(case: str, directory: str, names: tuple[str, ...]):
+    """The runs' weights, loaded once per worker process rather than once per state."""
+    return runs_ensemble(load_case(case), Path(directory), list(names))
+
+
+def _own(gaps: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Each run's gap per state on its own: the fallback's where its plan is infeasible."""
+    return np.where(np.isnan(gaps), fallback[None, :], gaps)
 
 
 def greedy_order(gaps: np.ndarray, fallback: np.ndarray) -> list[int]:
@@ -114,7 +126,7 @@ def greedy_order(gaps: np.ndarray, fallback: np.ndarray) -> list[int]:
     (infeasible states at the fallback's gap).
     """
     plans = np.where(np.isnan(gaps), np.inf, gaps)
-    own = np.where(np.isnan(gaps), fallback[None, :], gaps).mean(axis=1)
+    own = _own(gaps, fallback).mean(axis=1)
     cheapest, order, left = np.full(gaps.shape[1], np.inf), [], list(range(gaps.shape[0]))
     while left:
         trial = [_or_fallback(np.minimum(cheapest, plans[i]), fallback).mean() for i in left]
@@ -175,8 +187,8 @@ def rank(executor: Executor, case: str, directory: Path, names: list[str], state
     order = greedy_order(gaps, fb_gap)
     kept = gaps[order[:size]]
     served, best_member = first_feasible(kept, fb_gap), cheapest(kept, fb_gap)
-    ranked = [{"name": names[i], "mean_gap": float(np.nanmean(np.where(np.isnan(gaps[i]), fb_gap, gaps[i]))),
-               "max_gap": float(np.nanmax(np.where(np.isnan(gaps[i]), fb_gap, gaps[i]))),
+    own = _own(gaps, fb_gap)
+    ranked = [{"name": names[i], "mean_gap": float(own[i].mean()), "max_gap": float(own[i].max()),
                "feasible_before_fallback": float((~np.isnan(gaps[i])).mean())} for i in order]
     return {"ranked": ranked,
             "served": {"mean_gap": float(served.mean()), "max_gap": float(served.max()),
