@@ -13,7 +13,6 @@ from __future__ import annotations
 import importlib.metadata
 import logging
 import re
-import subprocess
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from datetime import timedelta
@@ -31,7 +30,8 @@ from service.network.case import Network
 from service.network.demand import expected_rates
 from service.network.loader import load_case
 from service.observability import metrics
-from service.settings import REPO, Settings
+from service.revision import source_revision
+from service.settings import Settings
 from service.storage.database import make_engine, ping, sessions
 from service.storage.migrate import upgrade
 from service.storage.repository import Repository
@@ -46,14 +46,6 @@ def package_version() -> str:
     except importlib.metadata.PackageNotFoundError:
         return "unknown"
 
-
-def source_revision() -> str:
-    """The git commit of the checkout the code runs from, or ``unknown`` (an installed image has no .git)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip()[:40] if out.returncode == 0 and out.stdout.strip() else "unknown"
 
 __all__ = ["ModelState", "Runtime"]
 
@@ -83,7 +75,7 @@ class Runtime:
         self.shadow_slot = threading.BoundedSemaphore(1)  # at most one shadow MILP queued or running
         self.admission = Admission(settings.max_concurrency, settings.queue_size, settings.queue_wait_s)
         self.version = package_version()
-        self.revision = settings.revision or source_revision()
+        self.revision = settings.revision or source_revision() or "unknown"
         self._loader: threading.Thread | None = None
         self._stop = threading.Event()
 

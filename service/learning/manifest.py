@@ -11,11 +11,11 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import subprocess
 from datetime import datetime, timezone
 from pathlib import Path
 
 from service.network.case import Network
+from service.revision import source_revision
 
 FORMAT = "resched-models/1"
 MANIFEST = "manifest.json"
@@ -45,14 +45,6 @@ def verify(path: Path, manifest: dict | None = None) -> list[str]:
     return out
 
 
-def _revision() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                              cwd=Path(__file__).parent, check=True).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 def write_models(out: Path, networks: Path, info: dict, chosen: list, selection: dict, held_out: dict | None,
                  net: Network) -> dict:
     """Copy the chosen weights into ``out/weights`` and write the manifest last (a reader never sees half)."""
@@ -70,7 +62,7 @@ def write_models(out: Path, networks: Path, info: dict, chosen: list, selection:
                         "test_loss", "test_accuracy", "seconds")}, "scores": scores})
     digest = hashlib.sha256("".join(m["sha256"] for m in members).encode()).hexdigest()[:8]
     manifest = {"format": FORMAT, "version": f"{created:%Y%m%dT%H%M%SZ}-{digest}", "created": created.isoformat(),
-                "code_revision": _revision(), "case": info["case"], "case_digest": net.digest,
+                "code_revision": source_revision(), "case": info["case"], "case_digest": net.digest,
                 "horizon": info["horizon"], "state": info.get("state", "reduced"), "reduction": info["reduction"],
                 "normaliser": info["normaliser"],
                 "class_map": info["class_map"], "dataset": info["dataset"] | {"records": info["records"]}
