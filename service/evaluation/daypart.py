@@ -71,6 +71,16 @@ def write_summary(root: Path, settings: dict[str, dict[str, list[dict]]], bins: 
                      f"{f.closed_max:.3f} | {f.open_mean:.3f} | {f.open_max:.3f} | {f.certified_max:.3f} | "
                      f"{100 * f.feasible:.1f} % | {f.cpu_mean:.3f} | {verdict} |")
     lines += ["", f"Steps in all: {sum(f.steps for _, f in table)}.", "",
+              "The closed-loop gap split by step. At an episode's first step the method controls the very state "
+              "(I) controls, so the gap there is the distance between two plans of one state, with no earlier "
+              "decision in it; after it the two trajectories part.", "",
+              "| method | setting | s0 bin | first steps | first-step mean % | max % | later steps | "
+              "later mean % | max % |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, f in table:
+        if f.steps:
+            lines.append(f"| {f.method} | {name} | {f.part} | {f.first_steps} | {f.first_mean:.3f} | "
+                         f"{f.first_max:.3f} | {f.steps - f.first_steps} | {f.later_mean:.3f} | {f.later_max:.3f} |")
+    lines += ["",
               "![targets by part of the day](targets_by_part_of_day.png)", ""]
     _plot(table, [(k, name) for k in keys for name in settings], [f"{lo}-{hi - 1}" for lo, hi in bins], targets,
           root)

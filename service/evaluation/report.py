@@ -23,11 +23,16 @@ REFERENCE = "I"
 
 
 def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
-    """Per method: gap per episode and per step against (I), control time, feasibility and fallback shares."""
+    """Per method: gap per episode and per step against (I), control time, feasibility and fallback shares.
+
+    The per-step gap is also split into the episodes' first steps, where the method and (I) control the very same
+    state, and the later ones, where their trajectories have parted: a first-step gap is the distance between two
+    plans of one state (the linear index against the nonlinear one, for a method on the MILP's index), free of
+    any earlier decision."""
     ref = {r["seed"]: r for r in results[REFERENCE]}
     out = {}
     for key, runs in results.items():
-        ep_gap, step_gap, times, walls, sources, open_loops = [], [], [], [], [], []
+        ep_gap, step_gap, first, times, walls, sources, open_loops = [], [], [], [], [], [], []
         for r in runs:
             base = ref.get(r["seed"])
             open_loops += [s["open_loop"] for s in r["steps"] if "gap_pct" in s.get("open_loop", {})]
@@ -40,12 +45,15 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
                 ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
             for a, b in zip(r["steps"], base["steps"]):
                 step_gap.append(100.0 * (a["stage_cost"] - b["stage_cost"]) / b["stage_cost"])
+                first.append(a["s0"] == r["s0"])
         n = max(len(sources), 1)
         kinds = sorted(set(sources))
         out[key] = {
-            "episodes": len(runs), "steps": len(sources), "steps_compared": len(step_gap),
+            "episodes": len(runs), "steps": len(sources), "steps_compared": len(step_gap), "steps_first": sum(first),
             "aborted": {r["seed"]: r["aborted"] for r in runs if r.get("aborted")},
-            "gap_episode": _summary(ep_gap), "gap_step": _summary(step_gap), "time": _summary(times),
+            "gap_episode": _summary(ep_gap), "gap_step": _summary(step_gap),
+            "gap_step_first": _summary([g for g, f in zip(step_gap, first) if f]),
+            "gap_step_later": _summary([g for g, f in zip(step_gap, first) if not f]), "time": _summary(times),
             "wall": _summary(walls),
             "feasible_before_fallback": sum(not s.startswith("fallback") for s in sources) / n,
             "sources": {k: sources.count(k) / n for k in kinds},
@@ -100,6 +108,11 @@ class BinFigures:
     certified_max: float
     feasible: float
     cpu_mean: float
+    first_steps: int = 0  # steps that are an episode's first: the method controls the state (I) controls
+    first_mean: float = float("nan")  # their closed-loop gap
+    first_max: float = float("nan")
+    later_mean: float = float("nan")  # and at the later steps
+    later_max: float = float("nan")
 
 
 def by_bin(results: dict[str, list[dict]], bins: list[tuple[int, int]], keys: list[str]) -> list[BinFigures]:
@@ -109,13 +122,14 @@ def by_bin(results: dict[str, list[dict]], bins: list[tuple[int, int]], keys: li
         stats = bin_statistics(results, lo, hi)
         for key in keys:
             if key not in stats:
-                out.append(BinFigures(key, f"{lo}-{hi - 1}", 0, *[nan] * 7))
+                out.append(BinFigures(key, f"{lo}-{hi - 1}", 0, nan, nan, nan, nan, nan, nan, nan))
                 continue
             st, ol = stats[key], stats[key].get("open_loop")
             out.append(BinFigures(key, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
                                   ol["gap"]["mean"] if ol else nan, ol["gap"]["max"] if ol else nan,
                                   ol["reference_certified_max"] if ol else nan, st["feasible_before_fallback"],
-                                  st["time"]["mean"]))
+                                  st["time"]["mean"], st["steps_first"], st["gap_step_first"]["mean"], st["gap_step_first"]["max"],
+                                  st["gap_step_later"]["mean"], st["gap_step_later"]["max"]))
     return out
 
 

@@ -261,6 +261,28 @@ def test_a_learned_method_gets_an_open_loop_gap_on_every_step(tiny, tiny_models,
         Method("III", "(III) MILP", "milp", reference_limit=10.0)
 
 
+def test_the_first_step_gap_is_where_a_method_and_the_benchmark_control_the_same_state():
+    """A step is an episode's first when its window start is the episode's: the split is a partition of the
+    paired steps, and binning (which keeps later steps of an episode in a later bin) does not make one first."""
+    from service.evaluation.report import by_bin, statistics
+
+    def run(seed, s0, costs):
+        return {"seed": seed, "s0": s0, "cost": sum(costs), "aborted": False,
+                "steps": [{"s0": s0 + k, "stage_cost": c, "cpu": 0.1, "time": 0.1, "source": "network:0"}
+                          for k, c in enumerate(costs)]}
+
+    results = {"I": [run(1, 10, [100, 100, 100]), run(2, 18, [200, 200])],
+               "VII": [run(1, 10, [104, 101, 100]), run(2, 18, [210, 198])]}
+    st = statistics(results)["VII"]
+    assert st["steps_first"] == 2 and st["steps_compared"] == 5
+    assert st["gap_step_first"]["mean"] == pytest.approx((4 + 5) / 2) and st["gap_step_first"]["max"] == pytest.approx(5)
+    assert st["gap_step_later"]["mean"] == pytest.approx((1 + 0 - 1) / 3)
+    early, late = by_bin(results, [(10, 12), (12, 20)], ["VII"])
+    assert (early.first_steps, early.first_mean, early.later_mean) == (1, pytest.approx(4), pytest.approx(1))
+    assert (late.steps, late.first_steps, late.first_max) == (3, 1, pytest.approx(5))  # s0 12 of episode 1 is its third
+    assert late.later_mean == pytest.approx((0 - 1) / 2)
+
+
 def test_a_row_names_every_target_it_misses_with_its_figure():
     """The open-loop targets hold only inside the trained demand range; closed loop and feasibility everywhere."""
     from service.evaluation.daypart import Targets, misses
@@ -302,6 +324,9 @@ def test_the_summary_across_demand_settings_has_every_setting_and_bin(tiny, tiny
     served = [line for line in text.splitlines() if line.startswith("| VII-served | [")]
     assert len(served) == 4 and all(r.split("|")[7].strip() == "nan" for r in served)  # no open loop asked for
     assert "Steps in all: 16." in text and "demand constant 1.5-1.5" in (tmp_path / "edge" / "report.md").read_text()
+    split = [line.split("|") for line in text.splitlines() if line.startswith("| VII | nominal |")]
+    assert sum(int(r[4]) for r in split) == len(seeds)  # every episode has one first step
+    assert sum(int(r[4]) + int(r[7]) for r in split) == 4  # and the split holds every step once
     assert (tmp_path / "targets_by_part_of_day.png").stat().st_size > 5_000
     more = ["2" if i and args[i - 1] == "--episodes" else a for i, a in enumerate(args)]
     assert main(more) == 0  # a larger --episodes than ran: each report counts the episodes its setting holds
