@@ -125,11 +125,12 @@ def by_bin(results: dict[str, list[dict]], bins: list[tuple[int, int]], keys: li
                 out.append(BinFigures(key, f"{lo}-{hi - 1}", 0, nan, nan, nan, nan, nan, nan, nan))
                 continue
             st, ol = stats[key], stats[key].get("open_loop")
+            first, later = st["gap_step_first"], st["gap_step_later"]
             out.append(BinFigures(key, f"{lo}-{hi - 1}", st["steps"], st["gap_step"]["mean"], st["gap_step"]["max"],
                                   ol["gap"]["mean"] if ol else nan, ol["gap"]["max"] if ol else nan,
                                   ol["reference_certified_max"] if ol else nan, st["feasible_before_fallback"],
-                                  st["time"]["mean"], st["steps_first"], st["gap_step_first"]["mean"], st["gap_step_first"]["max"],
-                                  st["gap_step_later"]["mean"], st["gap_step_later"]["max"]))
+                                  st["time"]["mean"], st["steps_first"], first["mean"], first["max"],
+                                  later["mean"], later["max"]))
     return out
 
 
