@@ -45,7 +45,7 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
                 ep_gap.append(100.0 * (r["cost"] - base["cost"]) / base["cost"])
             for a, b in zip(r["steps"], base["steps"]):
                 step_gap.append(100.0 * (a["stage_cost"] - b["stage_cost"]) / b["stage_cost"])
-                first.append(a["s0"] == r["s0"])
+                first.append(a["s0"] == start(r))
         n = max(len(sources), 1)
         kinds = sorted(set(sources))
         out[key] = {
@@ -60,6 +60,12 @@ def statistics(results: dict[str, list[dict]]) -> dict[str, dict]:
             "raw": {"gap_episode": ep_gap, "gap_step": step_gap, "time": times},
         } | ({"open_loop": open_loop_summary(open_loops), "open_loop_raw": open_loops} if open_loops else {})
     return out
+
+
+def start(run: dict) -> int:
+    """The window start of an episode's first step: the run's ``s0`` (older and hand-made runs lack it; their
+    first step is the episode's, since only :func:`in_bin` drops steps, and it keeps the start)."""
+    return run["s0"] if "s0" in run else run["steps"][0]["s0"]
 
 
 def open_loop_summary(refs: list[dict]) -> dict:
@@ -81,7 +87,8 @@ def in_bin(results: dict[str, list[dict]], lo: int, hi: int) -> dict[str, list[d
         for r in runs:
             steps = [st for st in r["steps"] if lo <= st["s0"] < hi]
             if steps:
-                out.setdefault(key, []).append(r | {"steps": steps, "cost": sum(st["stage_cost"] for st in steps)})
+                out.setdefault(key, []).append(r | {"s0": start(r), "steps": steps,
+                                                    "cost": sum(st["stage_cost"] for st in steps)})
     return out
 
 

@@ -281,6 +281,10 @@ def test_the_first_step_gap_is_where_a_method_and_the_benchmark_control_the_same
     assert (early.first_steps, early.first_mean, early.later_mean) == (1, pytest.approx(4), pytest.approx(1))
     assert (late.steps, late.first_steps, late.first_max) == (3, 1, pytest.approx(5))  # s0 12 of episode 1 is its third
     assert late.later_mean == pytest.approx((0 - 1) / 2)
+    legacy = {k: [{key: v for key, v in r.items() if key != "s0"} for r in runs] for k, runs in results.items()}
+    split = [(f.steps, f.first_steps, f.first_mean, f.later_mean) for f in (early, late)]
+    assert [(f.steps, f.first_steps, f.first_mean, f.later_mean)  # runs without s0 start at their first step
+            for f in by_bin(legacy, [(10, 12), (12, 20)], ["VII"])] == split
 
 
 def test_a_row_names_every_target_it_misses_with_its_figure():
