@@ -29,10 +29,19 @@ SPLIT = (0.8, 0.1, 0.1)
 SPLIT_SEED = 7
 # Training precisions. bf16 autocasts the training step's matrix products to bfloat16 (weights, Adam's state,
 # validation, test and the saved weights stay float32; the service always runs the networks in float32). On
-# this machine's AMX cores an epoch of a 256-unit net took 0.53x the CPU of float32 for the same validation
-# loss, and a 32-unit net's took 1.3x (docs/learning.md), so "auto" is bf16 from BF16_FROM_HIDDEN units.
+# AMX cores an epoch of a 256-unit net took 0.53x the CPU of float32 for the same validation loss, and a
+# 32-unit net's took 1.3x (docs/learning.md), so "auto" is bf16 from BF16_FROM_HIDDEN units, where the CPU has
+# bfloat16 kernels: without them (AVX2 only) oneDNN has no bf16 LSTM at all, and "auto" trains in float32.
 PRECISIONS = ("fp32", "bf16", "auto")
 BF16_FROM_HIDDEN = 128
+
+
+@lru_cache(maxsize=1)
+def bf16_kernels() -> bool:
+    """Whether this CPU has the bfloat16 kernels that a bf16 training step needs (oneDNN's own check)."""
+    import torch
+
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
 @dataclass(frozen=True)
@@ -60,15 +69,32 @@ class TrainConfig:
 
     @property
     def bf16(self) -> bool:
-        """Whether the training step runs under bfloat16 autocast (``precision`` resolved, see PRECISIONS)."""
-        return self.precision == "bf16" or (self.precision == "auto" and self.hidden >= BF16_FROM_HIDDEN)
+        """Whether the training step runs under bfloat16 autocast (``precision`` resolved on this CPU)."""
+        return self.precision == "bf16" or (self.precision == "auto" and self.hidden >= BF16_FROM_HIDDEN
+                                            and bf16_kernels())
+
+    def check_runnable(self) -> None:
+        """Refuse an explicit bf16 run on a CPU without bfloat16 kernels before any training, not mid-epoch."""
+        if self.precision == "bf16" and not bf16_kernels():
+            raise ValueError("precision: 'bf16' needs a CPU with bfloat16 kernels (AVX-512 or AMX), and this one "
+                             "has none (expected 'auto', which trains in float32 here, or 'fp32')")
 
     @property
     def name(self) -> str:
+        """The run's name: the configuration and the precision it trains in (``_bf16``)."""
+        return self.names[0]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every name a finished run of this configuration may have: its own first, then, under "auto", the
+        other resolution's, so that a sweep begun on a CPU with bf16 kernels resumes on one without (and back)."""
         joint = f"_j{self.joint_threshold}" if self.labels == "joint" else ""
-        bf16 = "_bf16" if self.bf16 else ""
-        return (f"lr{self.lr:.0e}_h{self.hidden}_d{self.dropout:g}_m{int(self.mask)}_p{int(self.plateau)}"
-                f"_{self.loss}{joint}{bf16}")
+        base = (f"lr{self.lr:.0e}_h{self.hidden}_d{self.dropout:g}_m{int(self.mask)}_p{int(self.plateau)}"
+                f"_{self.loss}{joint}")
+        own = base + ("_bf16" if self.bf16 else "")
+        if self.precision != "auto" or self.hidden < BF16_FROM_HIDDEN:
+            return (own,)
+        return own, base if self.bf16 else base + "_bf16"
 
 
 def read_grid(path: Path) -> list[TrainConfig]:
@@ -209,6 +235,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     from service.learning.model import ModelConfig, Policy, loss_fn
 
     directory, cfg = job
+    cfg.check_runnable()
     info, arr = _prepared(directory)
     torch.manual_seed(cfg.seed)
     labels, part, classes, joint = arr["y"], arr["part"], tuple(info["classes"]), None
@@ -281,16 +308,24 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
 def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,
           state: Kind = "reduced", max_gap: float | None = None, memory_of_reduced: bool = False) -> list[dict]:
-    """Prepare once, then train every configuration of ``grid``; a finished run (config.json present) is kept."""
+    """Prepare once, then train every configuration of ``grid``; a finished run (config.json present under one
+    of the configuration's names) is kept."""
     from tqdm import tqdm
 
     prepare(data, out, state, max_gap, memory_of_reduced)
     configs = read_grid(grid)
-    todo = [c for c in configs if not (out / "runs" / c.name / "config.json").exists()]
+    todo = [c for c in configs if finished(out, c) is None]
+    for c in todo:
+        c.check_runnable()
     executor = executor or LocalExecutor(1)
     bar = tqdm(total=len(todo), desc="training sweep", unit="net", disable=not progress)
     for _, summary in executor.run(train_run, [(str(out), c) for c in todo]):
         bar.set_postfix(val=f"{summary['best_val_loss']:.3f}", acc=f"{summary['test_accuracy']:.2f}")
         bar.update(1)
     bar.close()
-    return [json.loads((out / "runs" / c.name / "config.json").read_text()) for c in configs]
+    return [json.loads((finished(out, c) or out / "runs" / c.name / "config.json").read_text()) for c in configs]
+
+
+def finished(out: Path, cfg: TrainConfig) -> Path | None:
+    """The summary (``config.json``) of ``cfg``'s finished run in sweep directory ``out``, if there is one."""
+    return next((p for n in cfg.names if (p := out / "runs" / n / "config.json").exists()), None)

@@ -12,7 +12,7 @@ from service.learning.ensemble import load_ensemble
 from service.learning.labels import check
 from service.learning.manifest import verify
 from service.learning.selection import select
-from service.learning.train import GRIDS, sweep
+from service.learning.train import GRIDS, bf16_kernels, sweep
 from service.mpc.episode import EpisodeSpec, episode
 from tests.conftest import plant_for
 from tests.learning.conftest import TINY
@@ -99,6 +99,7 @@ def test_joint_encoding_setting_trains_and_predicts_valid_plans(tiny_nets, tiny,
     assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
 
 
+@pytest.mark.skipif(not bf16_kernels(), reason="this CPU has no bfloat16 kernels (AVX-512 or AMX)")
 def test_bf16_training_keeps_float32_weights_the_service_loads(tiny_nets, tiny, tmp_path):
     """A bf16 run autocasts only its training step: the weights it saves are float32 and predict valid plans;
     an unknown precision is refused before any training."""
@@ -116,9 +117,40 @@ def test_bf16_training_keeps_float32_weights_the_service_loads(tiny_nets, tiny, 
     assert all(v.dtype == torch.float32 for k, v in state.items() if v.is_floating_point())
     ens = runs_ensemble(tiny, tmp_path, [cfg.name])
     assert check(tiny, ens.predict(plant_for(tiny, 0).state(10))[0]) == []
-    assert TrainConfig(hidden=256, precision="auto").bf16 and not TrainConfig(hidden=32, precision="auto").bf16
     with pytest.raises(ValueError, match="precision: bad value"):
         train_run((str(tmp_path), TrainConfig(hidden=8, epochs=1, precision="fp8")))
+
+
+@pytest.mark.parametrize("kernels", [True, False])
+def test_auto_precision_follows_the_cpu_and_a_sweep_resumes_across_cpus(tiny_data, tiny_nets, tmp_path,
+                                                                        monkeypatch, kernels):
+    """"auto" is bf16 for large nets only where the CPU has bfloat16 kernels (oneDNN has no bf16 LSTM on an
+    AVX2 CPU: the training step raised there); an explicit bf16 there is refused before any training; and a
+    large "auto" run finished on the other kind of CPU counts as done, so the sweep does not train it again."""
+    import shutil
+
+    from service.learning import train
+    from service.learning.train import TrainConfig, finished, sweep, train_run
+
+    monkeypatch.setattr(train, "bf16_kernels", lambda: kernels)
+    big, small = TrainConfig(hidden=256, precision="auto"), TrainConfig(hidden=32, precision="auto")
+    assert big.bf16 is kernels and not small.bf16 and small.names == (small.name,)
+    assert big.name.endswith("_bf16") is kernels and len(big.names) == 2
+    if not kernels:
+        with pytest.raises(ValueError, match="precision: 'bf16' needs a CPU with bfloat16 kernels"):
+            train_run((str(tiny_nets), TrainConfig(hidden=8, epochs=1, precision="bf16")))
+
+    out = tmp_path / "sweep"
+    shutil.copytree(tiny_nets, out)
+    cfg = TrainConfig(hidden=128, epochs=1, precision="auto")
+    other = out / "runs" / cfg.names[1]  # the run as the other kind of CPU named it
+    other.mkdir(parents=True)
+    (other / "config.json").write_text(json.dumps({"name": other.name}))
+    assert finished(out, cfg) == other / "config.json"
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("base: {hidden: 128, epochs: 1, precision: auto}\n")
+    assert sweep(tiny_data, grid, out, progress=False) == [{"name": other.name}]
+    assert not (out / "runs" / cfg.name).exists()
 
 
 def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
