@@ -12,18 +12,33 @@ parallelism is across jobs, and nested thread pools only oversubscribe the cores
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
 BACKENDS = ("local", "ray")
+WATCH_S = 2.0  # how often a pool worker looks for its parent
 
 
-def init_worker() -> None:
-    """Single-threaded torch in a worker (HiGHS gets ``threads=1`` from the solve calls)."""
+def init_worker(parent: int | None = None) -> None:
+    """Single-threaded torch in a worker (HiGHS gets ``threads=1`` from the solve calls), and, given the pid of
+    the pool's process, a watchdog that ends the worker once that process is gone."""
     import torch
 
     torch.set_num_threads(1)
+    if parent is not None:
+        threading.Thread(target=_exit_without, args=(parent,), daemon=True, name="parent-watchdog").start()
+
+
+def _exit_without(parent: int) -> None:
+    """A killed sweep leaves its workers behind: each would finish its job (up to an hour of training) and
+    write the run beside the resumed sweep's worker training the same configuration. Exit when orphaned."""
+    while os.getppid() == parent:
+        time.sleep(WATCH_S)
+    os._exit(1)
 
 
 class Executor(Protocol):
@@ -47,7 +62,8 @@ class LocalExecutor:
                 yield i, fn(item)
             return
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init_worker) as pool:
+        with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=init_worker,
+                                 initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
             pending = set(futures)
             while pending:

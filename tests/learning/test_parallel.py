@@ -1,3 +1,10 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -35,3 +42,49 @@ def test_ray_backend_gives_the_process_pool_records(serial):
 def test_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="backend"):
         make_executor("dask")
+
+
+POOL_SCRIPT = """
+import os, sys, time
+from pathlib import Path
+from service.learning.parallel import LocalExecutor
+
+def park(path):
+    Path(path).write_text(str(os.getpid()))
+    time.sleep(300)
+
+if __name__ == "__main__":
+    list(LocalExecutor(2).run(park, [sys.argv[1] + "/a", sys.argv[1] + "/b"]))
+"""
+
+
+def _alive(pid: int) -> bool:
+    """Running or sleeping: a zombie (exited, not yet reaped by an init that may never reap it) counts as gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process states from /proc (Linux)")
+def test_pool_workers_exit_when_their_sweep_is_killed(tmp_path):
+    """A sweep killed with SIGKILL (or SIGTERM, which Python does not clean up on) took its pool's parent away,
+    and its workers trained on: two sets of workers then trained the same runs side by side."""
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_SCRIPT)
+    parent = subprocess.Popen([sys.executable, str(script), str(tmp_path)], cwd=Path(__file__).parents[2])
+    try:
+        deadline = time.monotonic() + 120
+        while not all((tmp_path / n).exists() for n in "ab") and time.monotonic() < deadline:
+            time.sleep(0.2)
+        workers = [int((tmp_path / n).read_text()) for n in "ab"]
+    finally:
+        parent.kill()
+        parent.wait()
+    deadline = time.monotonic() + 60  # a bound on the wait, not a timing: the watchdog looks every WATCH_S
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = [pid for pid in workers if _alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == []
