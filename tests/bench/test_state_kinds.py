@@ -18,7 +18,8 @@ def _sweep(root, state, dim, train, accuracies):
 
 def test_memory_and_pairing(tmp_path):
     reduced = _sweep(tmp_path / "r", "reduced", 748, 4002, {"a": 0.60, "b": 0.70, "c": 0.65})
-    full = _sweep(tmp_path / "f", "full", 4002, 748, {"a": 0.62, "b": 0.60})  # a prefix: c not trained
+    # a prefix (c not trained), and b trained in bf16 beside a float32 b: still the same configuration
+    full = _sweep(tmp_path / "f", "full", 4002, 748, {"a": 0.62, "b_bf16": 0.60})
     result = collate([("reduced", reduced, None, None), ("full", full, None, None)])
     r, f = (e["sweep"] for e in result["entries"])
     assert r["memory_mb"] == f["memory_mb"] == 4002 * 748 * 4 / 1e6  # the same memory budget, fewer points
