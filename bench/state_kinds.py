@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from service.evaluation.report import REFERENCE, bin_statistics, statistics
+from service.learning.train import configuration
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PARTS = ("morning", "midday", "afternoon", "all")
@@ -49,15 +50,14 @@ PAPER = {"full": {"dimension": 4002, "points": 94_871, "memory_gb": 5.00, "gap_m
 
 def sweep_figures(directory: Path) -> dict:
     """What one training sweep trained on, and the test accuracy of each of its finished nets, keyed by
-    configuration: without the run name's ``_bf16``, since an "auto" net trains in bf16 only on a CPU with
-    bfloat16 kernels, and one grid can hold both (the net keeps its run name)."""
+    configuration (the net keeps its run name), so that a bf16 net and a float32 one of the same grid pair."""
     info = json.loads((directory / "prepared.json").read_text())
     points = info["records"]["train"]
     nets = {}
     for cfg in sorted((directory / "runs").glob("*/config.json")):
         run = json.loads(cfg.read_text())
-        nets[run["name"].removesuffix("_bf16")] = {"run": run["name"], "test_accuracy": run["test_accuracy"],
-                                                   "epochs": run["epochs"], "seconds": run["seconds"]}
+        nets[configuration(run["name"])] = {"run": run["name"], "test_accuracy": run["test_accuracy"],
+                                          "epochs": run["epochs"], "seconds": run["seconds"]}
     acc = np.array([n["test_accuracy"] for n in nets.values()])
     return {"path": str(directory), "state": info["state"], "dimension": info["input_dim"], "train_points": points,
             "memory_mb": points * info["input_dim"] * 4 / 1e6, "records": info["records"], "nets": nets,

@@ -34,6 +34,12 @@ SPLIT_SEED = 7
 # bfloat16 kernels: without them (AVX2 only) oneDNN has no bf16 LSTM at all, and "auto" trains in float32.
 PRECISIONS = ("fp32", "bf16", "auto")
 BF16_FROM_HIDDEN = 128
+BF16_SUFFIX = "_bf16"  # ends the name of a run trained in bf16
+
+
+def configuration(run_name: str) -> str:
+    """A run's configuration, whatever precision it trained in: an "auto" grid holds both on mixed CPUs."""
+    return run_name.removesuffix(BF16_SUFFIX)
 
 
 @lru_cache(maxsize=1)
@@ -81,7 +87,7 @@ class TrainConfig:
 
     @property
     def name(self) -> str:
-        """The run's name: the configuration and the precision it trains in (``_bf16``)."""
+        """The run's name: the configuration and the precision it trains in (``BF16_SUFFIX``)."""
         return self.names[0]
 
     @property
@@ -91,10 +97,10 @@ class TrainConfig:
         joint = f"_j{self.joint_threshold}" if self.labels == "joint" else ""
         base = (f"lr{self.lr:.0e}_h{self.hidden}_d{self.dropout:g}_m{int(self.mask)}_p{int(self.plateau)}"
                 f"_{self.loss}{joint}")
-        own = base + ("_bf16" if self.bf16 else "")
+        own = base + (BF16_SUFFIX if self.bf16 else "")
         if self.precision != "auto" or self.hidden < BF16_FROM_HIDDEN:
             return (own,)
-        return own, base if self.bf16 else base + "_bf16"
+        return own, base if self.bf16 else base + BF16_SUFFIX
 
 
 def read_grid(path: Path) -> list[TrainConfig]:
