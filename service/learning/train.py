@@ -3,12 +3,15 @@
 ``prepare`` writes what every run shares once (``prepared.npz``: normalised states, labels, split;
 ``prepared.json``: normaliser, reduction, class maps, dataset hash); each run then writes
 ``runs/<name>/{weights.pt, config.json, curves.json}``. Runs go through :mod:`service.learning.parallel`.
+While it trains, a run keeps ``runs/<name>/checkpoint.pt`` (:data:`CHECKPOINT`), so that a stopped sweep
+resumes its unfinished runs at their last whole epoch.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields, replace
@@ -35,6 +38,7 @@ SPLIT_SEED = 7
 PRECISIONS = ("fp32", "bf16", "auto")
 BF16_FROM_HIDDEN = 128
 BF16_SUFFIX = "_bf16"  # ends the name of a run trained in bf16
+CHECKPOINT = "checkpoint.pt"  # an unfinished run's state after its last whole epoch
 
 
 def configuration(run_name: str) -> str:
@@ -260,6 +264,8 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=5) if cfg.plateau else None
     gen = torch.Generator().manual_seed(cfg.seed)
+    run = Path(directory) / "runs" / cfg.name
+    checkpoint = run / CHECKPOINT
 
     def evaluate(idx):
         if len(idx) == 0:
@@ -272,7 +278,17 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
     curves: dict[str, list[float]] = {"train_loss": [], "val_loss": [], "val_accuracy": [], "lr": []}
     best, best_state, stale, t0, samples = np.inf, None, 0, time.perf_counter(), 0
-    for _epoch in range(cfg.epochs):
+    if (saved := _resumable(checkpoint, cfg, info)) is not None:
+        model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        if sched is not None:
+            sched.load_state_dict(saved["scheduler"])
+        torch.set_rng_state(saved["torch_rng"])
+        gen.set_state(saved["generator"])
+        curves, best, best_state, stale, samples = (saved[k] for k in ("curves", "best", "best_state", "stale",
+                                                                       "samples"))
+        t0 -= saved["seconds"]  # the wall-clock budget counts the time before the stop too
+    for _epoch in range(len(curves["val_loss"]), cfg.epochs):
         model.train()
         total, n = 0.0, 0
         for b in tr[torch.randperm(len(tr), generator=gen)].split(cfg.batch_size):
@@ -296,11 +312,15 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
             sched.step(vl)
         if stale >= cfg.patience or opt.param_groups[0]["lr"] < 1e-9 or time.perf_counter() - t0 > 60 * cfg.max_minutes:
             break
+        _save_checkpoint(checkpoint, {
+            "train": asdict(cfg), "dataset": info["dataset"]["hash"], "model": model.state_dict(),
+            "optimizer": opt.state_dict(), "scheduler": sched.state_dict() if sched is not None else None,
+            "torch_rng": torch.get_rng_state(), "generator": gen.get_state(), "curves": curves, "best": best,
+            "best_state": best_state, "stale": stale, "samples": samples, "seconds": time.perf_counter() - t0})
     if best_state is not None:  # None only when no epoch ran (epochs = 0): keep the initial weights
         model.load_state_dict(best_state)
     seconds = time.perf_counter() - t0
     test_loss, test_acc = evaluate(te)
-    run = Path(directory) / "runs" / cfg.name
     run.mkdir(parents=True, exist_ok=True)
     torch.save(model.state_dict(), run / "weights.pt")
     summary = {"name": cfg.name, "train": asdict(cfg), "model": mcfg.to_json(), "epochs": len(curves["val_loss"]),
@@ -309,7 +329,31 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
                "samples_per_s": samples / max(seconds, 1e-9)}
     (run / "config.json").write_text(json.dumps(summary, indent=1))
     (run / "curves.json").write_text(json.dumps(curves))
+    checkpoint.unlink(missing_ok=True)
     return summary
+
+
+def _resumable(path: Path, cfg: TrainConfig, info: dict) -> dict | None:
+    """The checkpoint of this very run (same settings, same data), or None: one of other settings that share
+    the name (epochs, patience, batch size and seed are not in it) is discarded, and the run starts over."""
+    import torch
+
+    if not path.exists():
+        return None
+    saved = torch.load(path, weights_only=True)
+    if saved["train"] != asdict(cfg) or saved["dataset"] != info["dataset"]["hash"]:
+        return None
+    return saved
+
+
+def _save_checkpoint(path: Path, state: dict) -> None:
+    """Write through a temporary file and rename: a sweep killed mid-write leaves the previous epoch's."""
+    import torch
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
 
 
 def sweep(data: Path | Sequence[Path], grid: Path, out: Path, executor: Executor | None = None, progress: bool = True,

@@ -153,6 +153,68 @@ def test_auto_precision_follows_the_cpu_and_a_sweep_resumes_across_cpus(tiny_dat
     assert not (out / "runs" / cfg.name).exists()
 
 
+def test_a_stopped_run_resumes_at_its_last_epoch_as_if_never_stopped(tiny_nets, tmp_path, monkeypatch):
+    """A sweep stopped mid-run (the end of a working session) loses no whole epoch: the run resumes from its
+    checkpoint to the very weights and curves of a run never stopped (dropout and plateau make that need the
+    RNG, optimiser and scheduler states), within the same wall-clock budget. A checkpoint of other settings
+    under the same name starts over."""
+    import shutil
+    from dataclasses import replace
+
+    from service.learning import train
+    from service.learning.train import CHECKPOINT, TrainConfig, train_run
+
+    def copy(key):
+        (tmp_path / key).mkdir()
+        for name in ("prepared.npz", "prepared.json"):
+            shutil.copy(tiny_nets / name, tmp_path / key / name)
+        return tmp_path / key
+
+    def curves(d, c):
+        return json.loads((d / "runs" / c.name / "curves.json").read_text())
+
+    def weights(d, c):
+        return torch.load(d / "runs" / c.name / "weights.pt", weights_only=True)
+
+    whole, stopped, late, other, fresh = (copy(k) for k in ("whole", "stopped", "late", "other", "fresh"))
+    cfg = TrainConfig(lr=1.0, hidden=8, epochs=10, dropout=0.5, plateau=True, patience=100)
+    summary = train_run((str(whole), cfg))
+    assert curves(whole, cfg)["lr"][-1] < cfg.lr  # the scheduler halved it after the stop: its state counts
+
+    save, saved = train._save_checkpoint, []
+
+    def save_then_stop(path, state):
+        save(path, state)
+        saved.append(path)
+        if len(saved) == 3:
+            raise KeyboardInterrupt  # the sweep is killed after the run's third epoch
+
+    monkeypatch.setattr(train, "_save_checkpoint", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        train_run((str(stopped), cfg))
+    monkeypatch.setattr(train, "_save_checkpoint", save)
+    run = stopped / "runs" / cfg.name
+    assert (run / CHECKPOINT).exists() and not (run / "config.json").exists()
+    shutil.copytree(run, other / "runs" / cfg.name)
+    state = torch.load(run / CHECKPOINT, weights_only=True)
+    train._save_checkpoint(late / "runs" / cfg.name / CHECKPOINT, state | {"seconds": 60 * cfg.max_minutes})
+
+    resumed = train_run((str(stopped), cfg))
+    assert not (run / CHECKPOINT).exists()
+    assert curves(stopped, cfg) == curves(whole, cfg) and len(curves(whole, cfg)["lr"]) == 10
+    assert (resumed["best_val_loss"], resumed["test_loss"]) == (summary["best_val_loss"], summary["test_loss"])
+    assert all(torch.equal(v, weights(whole, cfg)[k]) for k, v in weights(stopped, cfg).items())
+
+    train_run((str(late), cfg))  # the wall-clock budget counts the time before the stop: one epoch more
+    assert len(curves(late, cfg)["lr"]) == 4
+
+    shorter = replace(cfg, epochs=4)  # the same name, other settings: the checkpoint is not its own
+    assert shorter.name == cfg.name
+    train_run((str(other), shorter))
+    train_run((str(fresh), shorter))
+    assert curves(other, shorter) == curves(fresh, shorter) and len(curves(other, shorter)["lr"]) == 4
+
+
 def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
     import shutil
 
