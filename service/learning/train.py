@@ -9,6 +9,7 @@ resumes its unfinished runs at their last whole epoch.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import os
@@ -313,7 +314,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
         if stale >= cfg.patience or opt.param_groups[0]["lr"] < 1e-9 or time.perf_counter() - t0 > 60 * cfg.max_minutes:
             break
         _save_checkpoint(checkpoint, {
-            "train": asdict(cfg), "dataset": info["dataset"]["hash"], "model": model.state_dict(),
+            "train": asdict(cfg), "preparation": _preparation_digest(info), "model": model.state_dict(),
             "optimizer": opt.state_dict(), "scheduler": sched.state_dict() if sched is not None else None,
             "torch_rng": torch.get_rng_state(), "generator": gen.get_state(), "curves": curves, "best": best,
             "best_state": best_state, "stale": stale, "samples": samples, "seconds": time.perf_counter() - t0})
@@ -333,15 +334,21 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     return summary
 
 
+def _preparation_digest(info: dict) -> str:
+    """What a run's points are: the data, their split, the gap filter, the memory budget and the normaliser
+    (``prepared.json``). The same data prepared with another ``--max-gap`` has the same dataset hash."""
+    return hashlib.sha256(json.dumps(info, sort_keys=True).encode()).hexdigest()
+
+
 def _resumable(path: Path, cfg: TrainConfig, info: dict) -> dict | None:
-    """The checkpoint of this very run (same settings, same data), or None: one of other settings that share
-    the name (epochs, patience, batch size and seed are not in it) is discarded, and the run starts over."""
+    """The checkpoint of this very run (same settings, same preparation), or None: one of other settings that
+    share the name (epochs, patience, batch size and seed are not in it) is discarded, and the run starts over."""
     import torch
 
     if not path.exists():
         return None
     saved = torch.load(path, weights_only=True)
-    if saved["train"] != asdict(cfg) or saved["dataset"] != info["dataset"]["hash"]:
+    if saved["train"] != asdict(cfg) or saved["preparation"] != _preparation_digest(info):
         return None
     return saved
 

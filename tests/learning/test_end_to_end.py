@@ -157,7 +157,7 @@ def test_a_stopped_run_resumes_at_its_last_epoch_as_if_never_stopped(tiny_nets, 
     """A sweep stopped mid-run (the end of a working session) loses no whole epoch: the run resumes from its
     checkpoint to the very weights and curves of a run never stopped (dropout and plateau make that need the
     RNG, optimiser and scheduler states), within the same wall-clock budget. A checkpoint of other settings
-    under the same name starts over."""
+    under the same name, or of another preparation of the data, is not resumed."""
     import shutil
     from dataclasses import replace
 
@@ -176,7 +176,10 @@ def test_a_stopped_run_resumes_at_its_last_epoch_as_if_never_stopped(tiny_nets, 
     def weights(d, c):
         return torch.load(d / "runs" / c.name / "weights.pt", weights_only=True)
 
-    whole, stopped, late, other, fresh = (copy(k) for k in ("whole", "stopped", "late", "other", "fresh"))
+    whole, stopped, late, other, fresh, refiltered = (copy(k) for k in ("whole", "stopped", "late", "other",
+                                                                        "fresh", "refiltered"))
+    info = json.loads((refiltered / "prepared.json").read_text())  # the same data, another gap filter
+    (refiltered / "prepared.json").write_text(json.dumps(info | {"dataset": info["dataset"] | {"max_gap": 0.5}}))
     cfg = TrainConfig(lr=1.0, hidden=8, epochs=10, dropout=0.5, plateau=True, patience=100)
     summary = train_run((str(whole), cfg))
     assert curves(whole, cfg)["lr"][-1] < cfg.lr  # the scheduler halved it after the stop: its state counts
@@ -195,9 +198,9 @@ def test_a_stopped_run_resumes_at_its_last_epoch_as_if_never_stopped(tiny_nets, 
     monkeypatch.setattr(train, "_save_checkpoint", save)
     run = stopped / "runs" / cfg.name
     assert (run / CHECKPOINT).exists() and not (run / "config.json").exists()
-    shutil.copytree(run, other / "runs" / cfg.name)
     state = torch.load(run / CHECKPOINT, weights_only=True)
-    train._save_checkpoint(late / "runs" / cfg.name / CHECKPOINT, state | {"seconds": 60 * cfg.max_minutes})
+    for d in (late, refiltered, other):  # resumed, this checkpoint stops its run one epoch on: budget spent
+        train._save_checkpoint(d / "runs" / cfg.name / CHECKPOINT, state | {"seconds": 60 * cfg.max_minutes})
 
     resumed = train_run((str(stopped), cfg))
     assert not (run / CHECKPOINT).exists()
@@ -208,11 +211,14 @@ def test_a_stopped_run_resumes_at_its_last_epoch_as_if_never_stopped(tiny_nets, 
     train_run((str(late), cfg))  # the wall-clock budget counts the time before the stop: one epoch more
     assert len(curves(late, cfg)["lr"]) == 4
 
-    shorter = replace(cfg, epochs=4)  # the same name, other settings: the checkpoint is not its own
+    train_run((str(refiltered), cfg))  # the checkpoint is of another preparation: the run starts over
+    assert curves(refiltered, cfg) == curves(whole, cfg) and len(curves(refiltered, cfg)["lr"]) == 10
+
+    shorter = replace(cfg, epochs=8)  # the same name, other settings: the checkpoint is not its own
     assert shorter.name == cfg.name
     train_run((str(other), shorter))
     train_run((str(fresh), shorter))
-    assert curves(other, shorter) == curves(fresh, shorter) and len(curves(other, shorter)["lr"]) == 4
+    assert curves(other, shorter) == curves(fresh, shorter) and len(curves(other, shorter)["lr"]) == 8
 
 
 def test_sweep_refuses_runs_of_other_data(tiny_nets, tmp_path):
