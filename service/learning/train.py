@@ -266,7 +266,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=5) if cfg.plateau else None
     gen = torch.Generator().manual_seed(cfg.seed)
     run = Path(directory) / "runs" / cfg.name
-    checkpoint = run / CHECKPOINT
+    checkpoint, preparation = run / CHECKPOINT, _preparation_digest(info)
 
     def evaluate(idx):
         if len(idx) == 0:
@@ -279,7 +279,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
 
     curves: dict[str, list[float]] = {"train_loss": [], "val_loss": [], "val_accuracy": [], "lr": []}
     best, best_state, stale, t0, samples = np.inf, None, 0, time.perf_counter(), 0
-    if (saved := _resumable(checkpoint, cfg, info)) is not None:
+    if (saved := _resumable(checkpoint, cfg, preparation)) is not None:
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
         if sched is not None:
@@ -314,7 +314,7 @@ def train_run(job: tuple[str, TrainConfig]) -> dict:
         if stale >= cfg.patience or opt.param_groups[0]["lr"] < 1e-9 or time.perf_counter() - t0 > 60 * cfg.max_minutes:
             break
         _save_checkpoint(checkpoint, {
-            "train": asdict(cfg), "preparation": _preparation_digest(info), "model": model.state_dict(),
+            "train": asdict(cfg), "preparation": preparation, "model": model.state_dict(),
             "optimizer": opt.state_dict(), "scheduler": sched.state_dict() if sched is not None else None,
             "torch_rng": torch.get_rng_state(), "generator": gen.get_state(), "curves": curves, "best": best,
             "best_state": best_state, "stale": stale, "samples": samples, "seconds": time.perf_counter() - t0})
@@ -340,7 +340,7 @@ def _preparation_digest(info: dict) -> str:
     return hashlib.sha256(json.dumps(info, sort_keys=True).encode()).hexdigest()
 
 
-def _resumable(path: Path, cfg: TrainConfig, info: dict) -> dict | None:
+def _resumable(path: Path, cfg: TrainConfig, preparation: str) -> dict | None:
     """The checkpoint of this very run (same settings, same preparation), or None: one of other settings that
     share the name (epochs, patience, batch size and seed are not in it) is discarded, and the run starts over."""
     import torch
@@ -348,7 +348,7 @@ def _resumable(path: Path, cfg: TrainConfig, info: dict) -> dict | None:
     if not path.exists():
         return None
     saved = torch.load(path, weights_only=True)
-    if saved["train"] != asdict(cfg) or saved["preparation"] != _preparation_digest(info):
+    if saved["train"] != asdict(cfg) or saved["preparation"] != preparation:
         return None
     return saved
 
