@@ -31,7 +31,8 @@ import numpy as np
 
 from lab.simulation.episode import EpisodeSpec, scenario, seeds_by_bin
 from lab.simulation.plant import Plant
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.mpc.solve import solve_milp
 from service.mpc.state import MpcState
 from service.network.case import Network

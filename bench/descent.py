@@ -36,7 +36,8 @@ from bench.anytime import digest, load, save
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
 from service.control.candidates import demand_candidates
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.control.registry import load_predictor
 from service.mpc.descent import BLOCK_SIZES, descend
 from service.mpc.solve import LpSession, solve_milp

@@ -38,7 +38,8 @@ from bench.robust_cells import Cell, by_cell, cells, gap_pct, in_trained_range
 from bench.robust_loop import closed_loop, loop_settings
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.control.registry import load_predictor
 from service.mpc.state import MpcState
 from service.network.case import Network

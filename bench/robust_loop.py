@@ -13,7 +13,8 @@ import numpy as np
 from bench.robust_cache import CACHE, integers_of, milp
 from lab.simulation.closed_loop import closed_loop_controller
 from lab.simulation.episode import EpisodeSpec, NoSchedule, episode, fallback, timed
-from service.control.controller import ControlConfig, ControlStatus
+from service.control.config import ControlConfig
+from service.control.outcome import ControlStatus
 from service.control.predictor import Predictor
 from service.mpc.solve import LpSession
 from service.mpc.state import MpcState

@@ -28,7 +28,9 @@ import torch
 
 from lab.simulation.episode import EpisodeSpec, max_steps, scenario
 from lab.simulation.plant import Plant
-from service.control.controller import NOT_LP, ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
+from service.control.outcome import NOT_LP
 from service.control.registry import load_predictor
 from service.network.loader import load_case
 

@@ -18,7 +18,7 @@
                             errors above to it at its edge
 
 Solver outcomes such as "infeasible" or "time limit" and a controller that finds no schedule are not errors:
-they are statuses in results (``service.mpc.results.SolveStatus``, ``service.control.controller.ControlStatus``).
+they are statuses in results (``service.mpc.results.SolveStatus``, ``service.control.outcome.ControlStatus``).
 """
 
 from __future__ import annotations

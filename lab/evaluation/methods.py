@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lab.simulation.episode import EpisodeController, milp_controller
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 from service.errors import ArgumentError, UsageError
 from service.network.case import Network
 

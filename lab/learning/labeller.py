@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lab.simulation.episode import EpisodeController, NoSchedule, fallback, timed
-from service.control.controller import ControlStatus
+from service.control.outcome import ControlStatus
 from service.errors import ArgumentError
 from service.inference.labels import decode, encode
 from service.mpc.descent import certified_limit, descend
@@ -75,7 +75,7 @@ _PREDICTORS: dict[tuple[str, str], object] = {}
 
 def _predictor(models: str, network: Network):
     """The bundled ensemble behind the service's controller (ensemble -> LP check), loaded once per process."""
-    from service.control.controller import ControlConfig
+    from service.control.config import ControlConfig
     from service.control.controller import Controller as ServiceController
     from service.control.registry import load_predictor
 

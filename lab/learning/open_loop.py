@@ -128,7 +128,7 @@ def greedy_order(gaps: np.ndarray, fallback: np.ndarray) -> list[int]:
 
     ``gaps [runs, states]`` is NaN where a run's plan is infeasible, ``fallback [states]`` the fallback's gap.
     Served with the polish on (the default), a state's answer starts from the cheapest LP-checked member (the
-    member scan of :mod:`service.control.controller`), or the fallback when none is feasible; with it off,
+    member scan of :mod:`service.control.anytime`), or the fallback when none is feasible; with it off,
     from the first feasible member. So the first run is the best alone, and each next one is the one that
     lowers the cheapest member's mean gap most. Once no run lowers it, the rest follow by their own mean
     (infeasible states at the fallback's gap).

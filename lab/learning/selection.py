@@ -18,7 +18,7 @@ from lab.learning.fit_distribution import fit_from_data
 from lab.learning.parallel import Executor, LocalExecutor
 from lab.simulation.closed_loop import closed_loop_controller
 from lab.simulation.episode import EpisodeSpec, episode, milp_controller
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 from service.errors import ArgumentError, EpisodeError
 from service.inference.ensemble import runs_ensemble
 from service.inference.manifest import write_models

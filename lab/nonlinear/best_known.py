@@ -28,7 +28,7 @@ from lab.nonlinear.minlp import TIME_LIMIT, MinlpReport, solve_minlp
 from lab.nonlinear.nlp import HIGHS_TOL, NlpModel, project, violation
 from lab.nonlinear.quadratic import nonlinear_objective
 from lab.simulation.episode import Answer, EpisodeController, NoSchedule, fallback, timed
-from service.control.controller import ControlStatus
+from service.control.outcome import ControlStatus
 from service.errors import ArgumentError
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, schedule

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from lab.simulation.episode import NoSchedule, timed
-from service.control.controller import ControlConfig, Controller, ControlStatus
+from service.control.config import ControlConfig
+from service.control.controller import Controller
+from service.control.outcome import ControlStatus
 from service.control.predictor import Predictor
 from service.mpc.state import MpcState
 from service.network.case import Network

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from lab.simulation.plant import Plant
-from service.control.controller import ControlStatus
+from service.control.outcome import ControlStatus
 from service.errors import ArgumentError
 from service.mpc.cost import nonlinear_cost
 from service.mpc.heuristics import keep_order

@@ -17,7 +17,7 @@ from service.api.problems import ProblemError
 from service.api.request_forms import TIME_FIELDS, seconds_of, trip_violations
 from service.api.schemas import MAX_TIME, NetworkOut, RescheduleRequest
 from service.api.version import API_VERSION
-from service.control.controller import ControlResult
+from service.control.outcome import ControlResult
 from service.errors import StateError, Violation
 from service.mpc.problem import return_index
 from service.mpc.rounding import round_schedule

@@ -17,7 +17,8 @@ from datetime import date, datetime
 from service.api.codec import invalid_state, response_body, to_state
 from service.api.problems import ProblemError
 from service.api.schemas import RescheduleRequest
-from service.control.controller import NOT_LP, Controller, ControlResult, ControlStatus
+from service.control.controller import Controller
+from service.control.outcome import NOT_LP, ControlResult, ControlStatus
 from service.control.predictor import Verdict
 from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError, StorageError

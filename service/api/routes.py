@@ -34,7 +34,7 @@ from service.api.strict import StrictJSONRoute
 from service.api.svg import diagram
 from service.api.version import API_VERSION
 from service.api.views import View, render
-from service.control.controller import ControlStatus
+from service.control.outcome import ControlStatus
 from service.errors import Refused, ReloadBusy
 from service.observability import metrics
 

@@ -21,7 +21,7 @@ from service.api.admission import Admission
 from service.api.auth import keyring_of
 from service.api.codec import integers_from_body
 from service.api.example import example_state
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 from service.control.predictor import Predictor
 from service.control.registry import ModelRegistry, ModelState, Reload, Served
 from service.mpc.state import MpcState

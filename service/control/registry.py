@@ -19,7 +19,8 @@ from datetime import datetime, timezone
 from enum import StrEnum
 from pathlib import Path
 
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.control.predictor import EmptyEnsemble, Predictor
 from service.errors import ReloadBusy
 from service.inference.ensemble import load_ensemble

@@ -7,7 +7,7 @@ import pytest
 from bench.robust import scaled_config
 from bench.robust_cells import PARTS, SEED0, CellError, by_cell, cells, demand_settings, gap_pct, in_trained_range
 from bench.robust_report import heat, markdown
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 
 
 def test_the_grid_is_every_part_by_every_demand_with_disjoint_held_out_seeds():

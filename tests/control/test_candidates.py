@@ -9,7 +9,9 @@ from lab.checker import check_window
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
 from service.control.candidates import PREVIOUS, demand_candidates, fewest_units, line_units, own_plans
-from service.control.controller import ControlConfig, Controller, ControlStatus
+from service.control.config import ControlConfig
+from service.control.controller import Controller
+from service.control.outcome import ControlStatus
 from service.inference.labels import check
 from service.mpc.solve import LpSession
 from service.network.demand import DemandScaling

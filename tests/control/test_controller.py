@@ -3,7 +3,9 @@ import itertools
 import numpy as np
 import pytest
 
-from service.control.controller import KEEP_ORDER, MILP, SHIFT, ControlConfig, Controller, ControlStatus
+from service.control.config import ControlConfig
+from service.control.controller import Controller
+from service.control.outcome import KEEP_ORDER, MILP, SHIFT, ControlStatus
 from service.control.predictor import EmptyEnsemble
 from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError, UsageError

@@ -7,7 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from service.control.controller import POLISH, RESERVE_S, ControlConfig, Controller, ControlStatus
+from service.control.anytime import RESERVE_S
+from service.control.config import ControlConfig
+from service.control.controller import Controller
+from service.control.outcome import POLISH, RELAXATION, ControlStatus
 from service.control.polish import BoundSource, PolishOutcome, Quality
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
@@ -187,10 +190,10 @@ def test_a_polish_past_its_limit_is_cancelled_by_the_guard(tiny, plant_state, mo
     assert cancelled.is_set() and res.source == "network:0" and res.polish.outcome == PolishOutcome.FAILED
     assert res.polish.status == "time_limit_no_solution"  # it answered within the grace after the cancel
     for _ in range(500):  # the cancelled solve winds down in its thread, then leaves the running set
-        if not ctl._polishing:
+        if not ctl.anytime.polishing:
             break
         time.sleep(0.01)
-    assert ctl._polishing == set()
+    assert ctl.anytime.polishing == set()
 
 
 def test_an_answer_does_not_wait_for_a_solve_that_ignores_the_cancel(tiny, plant_state, monkeypatch):
@@ -219,7 +222,7 @@ def test_an_answer_does_not_wait_for_a_solve_that_ignores_the_cancel(tiny, plant
         res = ctl.decide(plant_state)
         assert not release.is_set() and res.source == "network:0" and res.polish.status == "cancelled"
         assert "limit" in res.polish.reason
-        assert len(ctl._polishing) == 1  # still running in the background, reachable by cancel()
+        assert len(ctl.anytime.polishing) == 1  # still running in the background, reachable by cancel()
     finally:
         release.set()
 
@@ -308,7 +311,7 @@ def test_the_warm_up_is_not_polished(tiny, plant_state):
 def test_the_polish_starts_from_the_cheapest_member_within_its_scan_share(tiny, plant_state, monkeypatch):
     """Member 0's plan is dearer than member 2's (member 1's is infeasible): with a scan share the polish starts
     from (and, if it finds nothing better, answers) member 2's; without one, from member 0's."""
-    from service.control import controller as ctl_module
+    from service.control import anytime as ctl_module
     from service.control.polish import Polish
 
     starts = []
@@ -326,7 +329,7 @@ def test_the_polish_starts_from_the_cheapest_member_within_its_scan_share(tiny, 
     assert res.source == "network:2" and res.objective == pytest.approx(costs[2], rel=1e-9)
     assert starts == [pytest.approx(costs[2], rel=1e-9)]
     assert res.quality.objective == res.objective and res.quality.bound <= res.objective
-    assert [a.source for a in res.attempts] == ["network:0", ctl_module.RELAXATION, "network:1", "network:2", POLISH]
+    assert [a.source for a in res.attempts] == ["network:0", RELAXATION, "network:1", "network:2", POLISH]
     assert res.networks_tried == 3  # the scanned members count
     starts.clear()
     off = Controller(
@@ -393,7 +396,7 @@ def test_the_polish_gets_the_longer_limit_only_with_room_past_the_cap(
 ):
     """The clock stands still: the MILP's limit is the cap, or POLISH_MAX_S with an extension whose cap is the
     cap (a POLISH_MAX_S at or below POLISH_S never extends), all within the budget."""
-    from service.control import controller as ctl_module
+    from service.control import anytime as ctl_module
 
     seen_ext = []
     original = ctl_module.polish

@@ -2,7 +2,7 @@
 
 import json
 
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 from service.control.predictor import EmptyEnsemble
 from service.control.registry import ModelRegistry, ModelState, load_predictor
 from service.control.streams import DEFAULT_STREAM

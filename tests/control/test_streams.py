@@ -2,7 +2,8 @@
 
 import pytest
 
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.control.streams import DEFAULT_STREAM, StreamCache
 from service.mpc.heuristics import keep_order
 from tests.conftest import plant_for

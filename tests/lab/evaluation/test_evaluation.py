@@ -11,7 +11,7 @@ from lab.evaluation.methods import NO_CASADI, NO_SCIP, Method, benchmark_method
 from lab.evaluation.report import write_report
 from lab.evaluation.run import collect, episode_job, evaluate
 from lab.simulation.episode import EpisodeSpec, StepOutcome, episode, milp_controller
-from service.control.controller import ControlStatus
+from service.control.outcome import ControlStatus
 
 
 def recompute_cost(network, plant) -> float:

@@ -10,7 +10,8 @@ from lab.learning.selection import select
 from lab.learning.train import GRIDS, bf16_kernels, sweep
 from lab.simulation.closed_loop import closed_loop_controller
 from lab.simulation.episode import EpisodeSpec, episode
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.errors import EnsembleError
 from service.inference.ensemble import load_ensemble
 from service.inference.labels import check

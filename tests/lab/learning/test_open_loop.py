@@ -8,7 +8,8 @@ import pytest
 
 from lab.learning import open_loop
 from lab.learning.selection import select
-from service.control.controller import ControlConfig, Controller
+from service.control.config import ControlConfig
+from service.control.controller import Controller
 from service.inference.ensemble import load_ensemble
 
 NAN = np.nan

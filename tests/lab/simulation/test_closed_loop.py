@@ -15,7 +15,7 @@ def test_closed_loop_with_the_fallback_ladder(tiny):
 
 def test_no_schedule_is_an_outcome_with_status_and_reason(tiny, infeasible_state):
     from lab.simulation.closed_loop import closed_loop_controller
-    from service.control.controller import ControlStatus
+    from service.control.outcome import ControlStatus
 
     out = closed_loop_controller(tiny, EmptyEnsemble())(infeasible_state)
     assert out.decision is None and out.result is None and out.source is None

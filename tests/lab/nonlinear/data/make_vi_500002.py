@@ -19,7 +19,7 @@ from pathlib import Path
 from lab.nonlinear.nlp import nlp_controller
 from lab.simulation.closed_loop import closed_loop_controller
 from lab.simulation.episode import EpisodeSpec, episode
-from service.control.controller import ControlConfig
+from service.control.config import ControlConfig
 from service.inference.ensemble import load_ensemble
 from service.mpc.solve import solve_milp
 from service.network.loader import load_case
