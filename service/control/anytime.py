@@ -61,6 +61,19 @@ def solve_fixed(
 
 
 @dataclass(frozen=True)
+class Call:
+    """What the anytime step knows of its control call: the state, the stream's previous plan, the members'
+    plans in rank order, the call's start ``t0`` and ``deadline`` (clock readings), and its attempts (appended to)."""
+
+    state: MpcState
+    previous: tuple[int, Integers] | None
+    candidates: list[Integers]
+    t0: float
+    deadline: float
+    attempts: list[Attempt]
+
+
+@dataclass(frozen=True)
 class Refined:
     """The answer after the anytime step: its plan and source, the members LP-checked, its quality and polish."""
 
@@ -86,21 +99,17 @@ class Anytime:
         self,
         session: LpSession,
         model: HighsModel,
-        state: MpcState,
-        previous: tuple[int, Integers] | None,
-        candidates: list[Integers],
+        call: Call,
         res: MpcResult,
         source: str,
         tried: int,
-        t0: float,
-        deadline: float,
         record: bool,
-        attempts: list[Attempt],
     ) -> Refined:
         """Bound the LP-checked ``res`` (from ``source`` on ``model``), and improve a network's plan within the
-        polish cap counted from ``t0`` (the call's start) and before ``deadline``. ``record=False`` (the warm-up)
+        polish cap counted from the call's start and before its deadline. ``record=False`` (the warm-up)
         wants the LP's basis, not seconds of MILP: no polish."""
         cfg, clock = self.config, self.clock
+        t0, deadline, attempts = call.t0, call.deadline, call.attempts
         quality, polished = Quality(_objective(res), None, None), Polish(PolishOutcome.SKIPPED, reason="off")
         if cfg.certify or cfg.polish_s > 0:
             t = clock()
@@ -121,16 +130,13 @@ class Anytime:
             if not _certified(quality, cfg.polish_mip_gap):
                 res, source, tried, moved = self._improve(
                     model,
-                    state,
-                    previous,
-                    candidates,
+                    call,
                     res,
                     source,
                     tried,
                     longest if need else until,
                     cfg.polish_max_s if need else cfg.polish_s,
                     quality.bound,
-                    attempts,
                 )
                 quality = Quality(_objective(res), quality.bound, quality.bound_source)  # the state's bound
             res, source, quality, polished = self._polish(session, res, source, quality, until, longest, t0, attempts)
@@ -153,24 +159,21 @@ class Anytime:
     def _improve(
         self,
         model: HighsModel,
-        state: MpcState,
-        previous: tuple[int, Integers] | None,
-        candidates: list[Integers],
+        call: Call,
         res: MpcResult,
         source: str,
         tried: int,
         until: float,
         cap_s: float,
         bound: float | None,
-        attempts: list[Attempt],
     ) -> tuple[MpcResult, str, int, tuple[int, float]]:
         """The scan (own plans, then the members after the ``tried`` first) and the descent from its cheapest plan,
         each within its share of ``cap_s`` (the polish cap, or POLISH_MAX_S for a plan above the target gap) and
         before ``until``: the plan, its source, the members LP-checked so far, and the descent's (moves kept,
         objective decrease)."""
-        cfg, clock = self.config, self.clock
+        cfg, clock, attempts, candidates = self.config, self.clock, call.attempts, call.candidates
         scan_until = min(until, clock() + cfg.polish_scan_share * cap_s)
-        own = own_plans(self.network, state, previous) if cfg.own_plans else []
+        own = own_plans(self.network, call.state, call.previous) if cfg.own_plans else []
         res, source, _ = self._cheapest(model, own, res, source, scan_until, attempts)
         members = [Candidate(f"network:{r}", candidates[r]) for r in range(tried, len(candidates))]
         res, source, scanned = self._cheapest(model, members, res, source, scan_until, attempts)

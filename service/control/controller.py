@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-from service.control.anytime import Anytime, solve_fixed
+from service.control.anytime import Anytime, Call, solve_fixed
 from service.control.config import ControlConfig
 from service.control.fallback import initial_plan, shifted_plan
 from service.control.outcome import KEEP_ORDER, MILP, SHIFT, Attempt, ControlResult, ControlStatus
@@ -159,9 +159,8 @@ class Controller:
         def conclude(source, res, model, tried):
             """An LP-checked answer: keep its basis (before the relaxation moves it), bound it, polish it."""
             basis = _basis_of(model) if cfg.warm_across_requests else None
-            done = self.anytime.refine(
-                session, model, state, warm.previous, candidates, res, source, tried, t0, deadline, record, attempts
-            )
+            call = Call(state, warm.previous, candidates, t0, deadline, attempts)
+            done = self.anytime.refine(session, model, call, res, source, tried, record)
             return finish(
                 ControlStatus.OK,
                 done.source,
