@@ -34,7 +34,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 from bench.robust_cache import CACHE, certified_gap_pct, digest, milp
-from bench.robust_cells import Cell, by_cell, cells, gap_pct, in_trained_range
+from bench.robust_cells import Cell, CellError, by_cell, cells, gap_pct, in_trained_range
 from bench.robust_loop import closed_loop, loop_settings
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
@@ -187,6 +187,23 @@ def summary(rows: list[dict], refs: dict, chosen: list[Cell], trained: tuple[flo
     return out
 
 
+def before_of(prior: dict, rows: list[dict]) -> dict:
+    """The per-cell gaps of an earlier run (``prior``: its robust.json) to stand beside this one's ``rows``; refused
+    (:class:`CellError`) unless it answered the same states (cell and seed), so a column compares like with like."""
+    mine = {(r["cell"], r["seed"]) for r in rows}
+    theirs = {(r["cell"], r["seed"]) for r in prior.get("rows", [])}
+    if mine != theirs:
+        raise CellError(
+            f"--before: that run answered {len(theirs)} states, this one {len(mine)}, "
+            f"{len(mine ^ theirs)} of them not in both (expected the same --cells and --states-per-cell)"
+        )
+    keys = ("served_gap_mean_pct_by_cell", "served_gap_max_pct_by_cell")
+    keys += ("network_gap_mean_pct_by_cell", "network_gap_max_pct_by_cell")
+    return {"label": prior.get("label"), "models": prior.get("models"), "command": prior.get("command")} | {
+        k: prior[k] for k in keys
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.robust", description=__doc__.split("\n\n")[0])
     ap.add_argument("--case", default="beijing")
@@ -205,7 +222,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS, help="folder of robust.json, robust.md, robust.png")
     ap.add_argument("--log", type=Path, default=RESULTS / "robust.log")
     ap.add_argument("--cache", type=Path, default=CACHE, help="folder of the cached MILPs (one JSON per state)")
+    ap.add_argument(
+        "--before",
+        type=Path,
+        default=None,
+        help="robust.json of an earlier run on the same states (e.g. the previous bundle): its gaps per cell go "
+        "beside this run's",
+    )
     args = ap.parse_args(argv)
+    prior = json.loads(args.before.read_text()) if args.before else None  # read first: a bad path fails now
 
     logging.basicConfig(filename=args.log, level=logging.INFO, format="%(asctime)s %(message)s")
     horizon = 40
@@ -244,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         else args.cache.name,
     }
     result |= summary(rows, refs, chosen, trained)
+    if prior is not None:
+        result["before"] = before_of(prior, rows)
     if args.closed_loop:
         from tqdm import tqdm
 

@@ -25,6 +25,9 @@ def table(result: dict) -> list[str]:
         "served certified max % | reference certified max % | served latency p50 / max s | answered by (served) "
         "| out of distribution |"
     )
+    before = result.get("before")
+    if before:
+        head += f" networks alone before ({before['models']}): mean / max % | served before: mean / max % |"
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     refs = result.get("references", {})
     for cell, s in served.items():
@@ -41,6 +44,14 @@ def table(result: dict) -> list[str]:
             f"{_f(s['certified_gap_pct'].get('max'))} | {_f(max(rc) if rc else None)} | "
             f"{_f(s['latency_s'].get('p50'))} / {_f(s['latency_s'].get('max'))} | {_sources(s['sources'])} | "
             f"{s['out_of_distribution']} of {s['states']} |"
+            + (
+                f" {_f(before['network_gap_mean_pct_by_cell'].get(cell))} / "
+                f"{_f(before['network_gap_max_pct_by_cell'].get(cell))} | "
+                f"{_f(before['served_gap_mean_pct_by_cell'].get(cell))} / "
+                f"{_f(before['served_gap_max_pct_by_cell'].get(cell))} |"
+                if before
+                else ""
+            )
         )
     return out
 

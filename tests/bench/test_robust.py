@@ -4,7 +4,7 @@ multipliers they apply, the aggregation per cell, the heat map's matrix and the 
 import numpy as np
 import pytest
 
-from bench.robust import scaled_config
+from bench.robust import before_of, scaled_config, summary
 from bench.robust_cells import PARTS, SEED0, CellError, by_cell, cells, demand_settings, gap_pct, in_trained_range
 from bench.robust_report import heat, markdown
 from service.control.config import ControlConfig
@@ -66,6 +66,7 @@ def test_demand_multipliers(beijing):
 def row(cell, setting, gap, source, latency, cert=0.1, verdict="in", objective=1.0):
     return {
         "cell": cell,
+        "demand": cell.split("/")[1],
         "setting": setting,
         "gap_pct": gap,
         "source": source,
@@ -123,6 +124,19 @@ def test_the_report_names_every_cell(tmp_path):
     }
     text = markdown(result)
     assert "| midday/x1 | yes | 1 (1 feasible) | 0.3 / 0.3 | 0.01 / 0.01 |" in text and "(before)" in text
+
+    prior = {**result, "models": "old", "rows": [dict(r, seed=7) for r in rows]} | summary(rows, {}, [], (1, 1))
+    prior["network_gap_mean_pct_by_cell"] = {"midday/x1": 4.0}
+    result["before"] = before_of(prior, [dict(r, seed=7) for r in rows])
+    line = next(x for x in markdown(result).splitlines() if x.startswith("| midday/x1 |"))
+    assert line.endswith("| 4 / 0.3 | 0.01 / 0.01 |") and "networks alone before (old)" in markdown(result)
+
+
+def test_a_before_run_must_have_answered_the_same_states():
+    rows = [dict(row("midday/x1", "served", 0.01, "network:0", 1.0), seed=7)]
+    prior = {"rows": [dict(rows[0], seed=8)]} | summary(rows, {}, [], (1, 1))
+    with pytest.raises(CellError, match="not in both"):
+        before_of(prior, rows)
 
 
 def test_the_time_scale_multiplies_the_budgets_but_not_the_guard():
