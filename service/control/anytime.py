@@ -4,7 +4,11 @@ The fixed-integer LP proves a plan feasible, not good. :meth:`Anytime.refine` bo
 LP-checks the demand-built plans and the members after the winner (the cheapest starts the descent), runs the
 descent (:mod:`service.mpc.descent`), then the MILP polish (:mod:`service.control.polish`), each in its share of
 the polish cap; a plan the certificate leaves above ``polish_target_gap`` may use the time up to ``polish_max_s``.
-Fallback plans are bounded, not polished: the ladder stays predictable, and its last rung is a MILP.
+A fallback rung's plan (the shifted previous plan, the minimum composition) takes the same step, with no member
+left to scan: when no network is feasible, the demand-built plans and the descent matter most (on a midday
+state at 2.5 times the demand the shifted plan alone was 11 % above the optimum). A plan the scan finds then is
+named ``fallback:<plan>`` (e.g. ``fallback:demand:load@0.75``), so that the source still says the networks gave
+none. The MILP rung is its own bound.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import numpy as np
 
 from service.control.candidates import Candidate, own_plans
 from service.control.config import ControlConfig
-from service.control.outcome import DESCENT, POLISH, RELAXATION, Attempt
+from service.control.outcome import DESCENT, FALLBACK, POLISH, RELAXATION, Attempt
 from service.control.polish import (
     MIN_POLISH_S,
     BoundSource,
@@ -105,8 +109,8 @@ class Anytime:
         tried: int,
         record: bool,
     ) -> Refined:
-        """Bound the LP-checked ``res`` (from ``source`` on ``model``), and improve a network's plan within the
-        polish cap counted from the call's start and before its deadline. ``record=False`` (the warm-up)
+        """Bound the LP-checked ``res`` (from ``source`` on ``model``: a member or a fallback rung), and improve it
+        within the polish cap counted from the call's start and before its deadline. ``record=False`` (the warm-up)
         wants the LP's basis, not seconds of MILP: no polish."""
         cfg, clock = self.config, self.clock
         t0, deadline, attempts = call.t0, call.deadline, call.attempts
@@ -118,7 +122,7 @@ class Anytime:
             quality = quality.tightened(bound, BoundSource.LP_RELAXATION)
         if cfg.polish_s > 0 and not record:
             polished = Polish(PolishOutcome.SKIPPED, reason="warm-up")
-        elif cfg.polish_s > 0 and source.startswith("network:"):
+        elif cfg.polish_s > 0:
             until = min(t0 + cfg.polish_s, deadline)
             longest = min(t0 + max(cfg.polish_s, cfg.polish_max_s), deadline)
             # A plan the certificate leaves above the target gap may use the time past the cap in every step:
@@ -126,6 +130,7 @@ class Anytime:
             # cap on the learned plan and its certificate).
             need = longest > until and not _certified(quality, cfg.polish_target_gap)
             first_gap = quality.certified_gap_pct
+            first = "learned" if source.startswith("network:") else "fallback"
             moved = (0, 0.0)
             if not _certified(quality, cfg.polish_mip_gap):
                 res, source, tried, moved = self._improve(
@@ -139,6 +144,8 @@ class Anytime:
                     quality.bound,
                 )
                 quality = Quality(_objective(res), quality.bound, quality.bound_source)  # the state's bound
+                if first == "fallback" and not source.startswith(FALLBACK):
+                    source = FALLBACK + source  # the networks gave no plan: the answer still says so
             res, source, quality, polished = self._polish(session, res, source, quality, until, longest, t0, attempts)
             polished = replace(polished, descent_moves=moved[0], descent_improvement=moved[1])
             if need and polished.extended is None and clock() > until + RESERVE_S:
@@ -147,13 +154,11 @@ class Anytime:
                     polished,
                     extension_end="target" if done else "limit",
                     extended=(
-                        f"the certified gap was {first_gap:.3g} % after the learned plan, above the "
+                        f"the certified gap was {first_gap:.3g} % after the {first} plan, above the "
                         f"{cfg.polish_target_gap * 100:.3g} % target: the scan and the descent went on past the "
                         f"{cfg.polish_s:.3g} s polish cap, to {clock() - t0:.3g} s"
                     ),
                 )
-        elif cfg.polish_s > 0:  # the ladder stays predictable; its own MILP rung is what a polish would be
-            polished = Polish(PolishOutcome.SKIPPED, reason="a fallback plan is not polished")
         return Refined(res, source, tried, quality, polished)
 
     def _improve(

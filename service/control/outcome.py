@@ -13,7 +13,8 @@ from service.errors import UsageError
 from service.mpc.results import MpcResult
 from service.mpc.state import Decision
 
-SHIFT, KEEP_ORDER, MILP = "fallback:shift", "fallback:keep_order", "fallback:milp"
+FALLBACK = "fallback:"  # the prefix of every answer the ladder started: no network gave a feasible plan
+SHIFT, KEEP_ORDER, MILP = FALLBACK + "shift", FALLBACK + "keep_order", FALLBACK + "milp"
 POLISH, RELAXATION, DESCENT = "polish", "bound:lp_relaxation", "descent"  # attempts of the certificate and polish
 NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION, DESCENT})  # attempts that are not one fixed-integer LP solve
 

@@ -106,7 +106,8 @@ def test_each_stream_restores_its_own_previous_plan(tmp_path, database_url, tiny
         plant.apply(decision_from_body(tiny, first[stream]))
         expected[stream] = shifted_plan(tiny, integers_from_body(tiny, first[stream]), HORIZON)
     assert not same_plan(expected["a"], expected["b"])  # else a mix-up would pass
-    with make_client(tmp_path, database_url) as c:  # no ensemble now: straight to the fallback ladder
+    # no ensemble now: straight to the fallback ladder (polish off: the shifted plan answers as it is)
+    with make_client(tmp_path, database_url, polish_s=0.0) as c:
         wait_ready(c)
         for stream in ("b", "a"):
             second = post(

@@ -17,7 +17,7 @@ def test_one_line_per_reschedule_with_its_fields(client, tiny, caplog):
     assert len(lines) == 2
     ok, invalid = (rec.fields for rec in lines)
     assert ok["request_id"] == "log-1" and ok["schedule_id"] == r.json()["schedule_id"]
-    assert ok["stream"] == "default" and ok["source"] == "fallback:shift" and ok["outcome"] == "ok"
+    assert ok["stream"] == "default" and ok["source"] == r.json()["provenance"]["source"] and ok["outcome"] == "ok"
     assert ok["status"] == 200 and ok["latency_ms"] > 0
     assert invalid["outcome"] == "invalid" and invalid["status"] == 422
 

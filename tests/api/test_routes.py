@@ -27,7 +27,9 @@ def test_reschedule_answers_a_plant_state(client, tiny):
     assert r.status_code == 200, r.text
     b = r.json()
     assert b["api_version"] == API_VERSION and b["status"] == "ok" and b["reason"] is None
-    assert b["provenance"]["source"] == "fallback:shift" and b["provenance"]["ensemble_size"] == 0
+    # no ensemble: the fallback ladder's shifted plan, or a demand-built plan the scan found cheaper than it
+    assert b["provenance"]["source"].startswith("fallback:") and b["provenance"]["source"] != "fallback:milp"
+    assert b["provenance"]["ensemble_size"] == 0
     assert set(b["timings"]) == {
         "queue",
         "convert",

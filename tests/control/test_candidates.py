@@ -11,8 +11,10 @@ from lab.simulation.plant import Plant
 from service.control.candidates import PREVIOUS, demand_candidates, fewest_units, line_units, own_plans
 from service.control.config import ControlConfig
 from service.control.controller import Controller
-from service.control.outcome import ControlStatus
+from service.control.outcome import FALLBACK, SHIFT, ControlStatus
+from service.control.predictor import EmptyEnsemble
 from service.inference.labels import check
+from service.mpc.heuristics import keep_order
 from service.mpc.solve import LpSession
 from service.network.demand import DemandScaling
 from tests.conftest import plant_for
@@ -147,3 +149,22 @@ def test_the_scan_skips_plans_the_dual_bound_proves_no_cheaper(tiny):
     lps = {f"network:{r}": session.solve(c).objective for r, c in enumerate(ens.candidates)}
     best = min(lps[s] for s in solved if lps[s] is not None)
     assert all(lps[s] is None or lps[s] >= best - 1e-6 * abs(best) for s in skipped)
+
+
+def test_a_fallback_plan_takes_the_scan_and_the_descent_too(tiny, monkeypatch):
+    """No member to answer (an empty ensemble): the shifted plan answers, and the demand-built plans and the descent still improve
+    it (the answer names the plan it came from); with the polish off it stays the shifted plan."""
+    import service.control.controller as c
+
+    state = with_rates(plant_for(tiny, 1).state(H), 3.0)
+    monkeypatch.setattr(c, "initial_plan", lambda net, h: keep_order(net, h, 1))  # dear at triple demand
+    ens = EmptyEnsemble()
+    cfg = dict(polish_mip_gap=1e-9, polish_max_s=0.0)
+    plain = Controller(tiny, ens, ControlConfig.offline(**cfg)).decide(state)
+    served = Controller(tiny, ens, ControlConfig.offline(polish_s=5.0, **cfg)).decide(state)
+    assert plain.status == served.status == ControlStatus.OK
+    assert plain.source == SHIFT and served.attempts[0].source == SHIFT
+    assert served.source != SHIFT and served.objective < plain.objective * (1 - 1e-6)
+    plan = served.source.split("+")[0].removeprefix(FALLBACK)  # the networks gave no plan: the source says so
+    assert served.source.startswith(FALLBACK) and plan in {x.name for x in own_plans(tiny, state, None)} | {"shift"}
+    assert check_window(tiny, state, served.result) == []

@@ -77,9 +77,9 @@ OUTCOMES = {
     "error",
 }
 STAGES = {"queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
+PLAN = r"demand:(load@[\d.]+|line)|uniform:\d+"  # the demand-built plans (service.control.candidates)
 SOURCE = re.compile(
-    r"^((network:\d+|demand:(load@[\d.]+|line)|uniform:\d+|shift)(\+descent)?(\+polish)?"
-    r"|fallback:(shift|keep_order|milp))$"
+    rf"^(network:\d+|{PLAN}|shift|fallback:(shift|keep_order|{PLAN}))(\+descent)?(\+polish)?$|^fallback:milp$"
 )
 CONTROL_STEP_S = 240
 
