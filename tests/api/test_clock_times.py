@@ -166,6 +166,7 @@ def test_the_beijing_example_round_trips_through_clock_times_and_trip_ids(tmp_pa
         models_dir=tmp_path / "no-models",
         budget_s=30.0,
         milp_fallback_s=10.0,
+        polish_s=0.0,  # the ladder's plan as it is: a polish bounded by wall time could answer the two forms apart
     ) as c:
         wait_ready(c, timeout=300)
         body = json.loads((EXAMPLES / "reschedule-request.json").read_text()) | {"service_day": DAY.isoformat()}
