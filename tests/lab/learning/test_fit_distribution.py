@@ -1,6 +1,7 @@
 """The bundled ensemble's training distribution, fitted on its datasets by ``python -m lab ensemble distribution``:
-it passes the training states and flags plant states whose demand is scaled to 0.25 x and 2.5 x; the fit refuses
-data that do not give the stored normaliser."""
+it passes the training states and flags plant states whose demand lies outside the training data's range (below
+0.4 x its lowest multiplier, above 1.6 x its highest); the fit refuses data that do not give the stored
+normaliser."""
 
 from __future__ import annotations
 
@@ -47,9 +48,17 @@ def test_the_bundle_passes_its_training_states(bundle):
     assert np.mean([v == Verdict.IN for v in verdicts]) >= 0.97
 
 
-@pytest.mark.parametrize("multiplier", [0.25, 2.5])
-def test_the_bundle_flags_scaled_demand_and_passes_nominal(bundle, multiplier):
+def trained_range() -> tuple[float, float]:
+    """The multipliers the bundle's datasets span (their manifest entry)."""
+    ranges = [d["range"] for d in json.loads((REPO / "models" / "manifest.json").read_text())["dataset"]["demand"]]
+    return min(r[0] for r in ranges), max(r[1] for r in ranges)
+
+
+@pytest.mark.parametrize("side", ["light", "heavy"])
+def test_the_bundle_flags_demand_outside_its_range_and_passes_nominal(bundle, side):
     net, ens = bundle
+    lo, hi = trained_range()
+    multiplier = 0.4 * lo if side == "light" else 1.6 * hi
     starts = [(9_800_000 + i, s0) for i, s0 in enumerate((40, 60, 90, 120, 150))]
     nominal = [ens.screen(st, ens.reduce(st)) for st in (plant_state(net, seed, s0, 1.0) for seed, s0 in starts)]
     scaled = [ens.screen(st, ens.reduce(st)) for st in (plant_state(net, seed, s0, multiplier) for seed, s0 in starts)]
