@@ -36,6 +36,7 @@ from pathlib import Path
 from bench.robust_cache import CACHE, certified_gap_pct, digest, milp
 from bench.robust_cells import Cell, CellError, by_cell, cells, gap_pct, in_trained_range
 from bench.robust_loop import closed_loop, loop_settings
+from lab.learning.selection import demand_range
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
 from service.control.config import ControlConfig
@@ -93,11 +94,6 @@ def answer(net: Network, predictor, config: ControlConfig, state: MpcState) -> d
         "verdict": None if ood is None else ood.verdict.value,
         "polish": None if res.polish is None else res.polish.outcome.value,
     }
-
-
-def trained_range(manifest: dict) -> tuple[float, float]:
-    ranges = [d["range"] for d in manifest.get("dataset", {}).get("demand", [])] or [[1.0, 1.0]]
-    return min(r[0] for r in ranges), max(r[1] for r in ranges)
 
 
 def run_cells(
@@ -239,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     predictor = load_predictor(settings.models_dir, net)
     served = scaled_config(ControlConfig.from_settings(settings), args.time_scale)
     chosen = cells(len(net.lines), args.cells)
-    trained = trained_range(predictor.manifest)
+    trained = demand_range(predictor.manifest)
     load0, t0 = os.getloadavg(), time.time()
     log.info(
         "start: %d cells x %d states, served %s, models %s, load %s",

@@ -27,8 +27,7 @@ import numpy as np
 from lab.nonlinear.minlp import TIME_LIMIT, MinlpReport, solve_minlp
 from lab.nonlinear.nlp import HIGHS_TOL, NlpModel, project, violation
 from lab.nonlinear.quadratic import nonlinear_objective
-from lab.simulation.episode import Answer, EpisodeController, NoSchedule, fallback, timed
-from service.control.outcome import ControlStatus
+from lab.simulation.episode import Answer, EpisodeController, fallback_answer, timed
 from service.errors import ArgumentError
 from service.mpc.highs import HighsModel
 from service.mpc.problem import Problem, build_problem, schedule
@@ -93,17 +92,6 @@ def _milp(
     return problem, milp, Candidate("milp", replace(milp, objective=cost), cost)
 
 
-def _fallback(network: Network, state: MpcState) -> Answer:
-    """As the MILP controller does: minimum units in the planned order, or no schedule."""
-    res = fallback(network, state)
-    if not res.status.feasible:
-        return NoSchedule(
-            ControlStatus.INFEASIBLE,
-            f"no feasible plan at s0={state.s0}: the MILP and the fallback LP are {res.status}",
-        )
-    return res.decision(), "fallback:keep_order", res
-
-
 def minlp_controller(
     network: Network, time_limit: float = TIME_LIMIT, mip_gap: float = 1e-3, node_limit: int | None = None
 ) -> EpisodeController:
@@ -118,7 +106,7 @@ def minlp_controller(
         t0 = time.perf_counter()
         problem, _, start = _milp(network, state, time_limit, mip_gap)
         if start is None or start.result.primal is None:
-            return _fallback(network, state)
+            return fallback_answer(network, state)
         left = time_limit - (time.perf_counter() - t0)
         scip, _ = minlp_point(network, problem, [start.result.primal], left, node_limit)
         best = best_of([start] if scip is None else [start, scip])
@@ -147,7 +135,7 @@ def best_known_controller(
     def control(state: MpcState) -> Answer:
         problem, milp, start = _milp(network, state, milp_limit, mip_gap)
         if start is None or start.result.primal is None or milp.integers is None:
-            return _fallback(network, state)
+            return fallback_answer(network, state)
         cands = [start]
         starts = [start.result.primal]
         nlp = NlpModel(network, problem).solve(milp.integers, start.result.primal, nlp_limit).result

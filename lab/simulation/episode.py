@@ -176,15 +176,21 @@ def milp_controller(
         res = solve_milp(network, state, time_limit, mip_rel_gap, threads)
         if res.status.feasible:
             return res.decision(), "milp", res
-        res = fallback(network, state)
-        if not res.status.feasible:
-            return NoSchedule(
-                ControlStatus.INFEASIBLE,
-                f"no feasible plan at s0={state.s0}: the MILP and the fallback LP are {res.status}",
-            )
-        return res.decision(), "fallback:keep_order", res
+        return fallback_answer(network, state)
 
     return control
+
+
+def fallback_answer(network: Network, state: MpcState) -> Answer:
+    """The answer of a MILP-based controller whose MILP found no schedule: minimum units in the planned order, or
+    no schedule."""
+    res = fallback(network, state)
+    if not res.status.feasible:
+        return NoSchedule(
+            ControlStatus.INFEASIBLE,
+            f"no feasible plan at s0={state.s0}: the MILP and the fallback LP are {res.status}",
+        )
+    return res.decision(), "fallback:keep_order", res
 
 
 def fallback(network: Network, state: MpcState) -> MpcResult:

@@ -13,6 +13,7 @@ import pytest
 
 from lab.learning.dataset import load_records
 from lab.learning.fit_distribution import fit_from_data
+from lab.learning.selection import demand_range
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
 from service.control.predictor import Verdict
@@ -48,16 +49,10 @@ def test_the_bundle_passes_its_training_states(bundle):
     assert np.mean([v == Verdict.IN for v in verdicts]) >= 0.97
 
 
-def trained_range() -> tuple[float, float]:
-    """The multipliers the bundle's datasets span (their manifest entry)."""
-    ranges = [d["range"] for d in json.loads((REPO / "models" / "manifest.json").read_text())["dataset"]["demand"]]
-    return min(r[0] for r in ranges), max(r[1] for r in ranges)
-
-
 @pytest.mark.parametrize("side", ["light", "heavy"])
 def test_the_bundle_flags_demand_outside_its_range_and_passes_nominal(bundle, side):
     net, ens = bundle
-    lo, hi = trained_range()
+    lo, hi = demand_range(json.loads((REPO / "models" / "manifest.json").read_text()))
     multiplier = 0.4 * lo if side == "light" else 1.6 * hi
     starts = [(9_800_000 + i, s0) for i, s0 in enumerate((40, 60, 90, 120, 150))]
     nominal = [ens.screen(st, ens.reduce(st)) for st in (plant_state(net, seed, s0, 1.0) for seed, s0 in starts)]
