@@ -125,10 +125,9 @@ def run_one(
         predictor,
         ControlConfig.served(
             budget_s=budget_s,
-            milp_s=min(5.0, budget_s),
+            milp_s=min(SERVED.milp_s, budget_s),
             certify=True,
             polish_s=polish_s,
-            polish_mip_gap=1e-3,
             polish_descent_share=descent_share,
         ),
     )
@@ -253,7 +252,7 @@ def main() -> int:
     ap.add_argument("--reference-limit", type=float, default=1800.0)
     ap.add_argument("--references-only", action="store_true")
     ap.add_argument("--polish", type=float, nargs="+", default=[0.0, 2.0, 5.0, 10.0])
-    ap.add_argument("--budget", type=float, default=10.0, help="the control budget (RESCHED_BUDGET_S)")
+    ap.add_argument("--budget", type=float, default=SERVED.budget_s, help="the control budget (RESCHED_BUDGET_S)")
     ap.add_argument(
         "--descent-share",
         type=float,

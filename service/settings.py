@@ -132,7 +132,12 @@ class Settings(BaseSettings):
     horizon: int = Field(40, ge=4, le=200, description="N_p, services per platform in the MPC window")
 
     # --- the controller
-    budget_s: float = Field(10.0, gt=0, le=600, description="wall-time budget of one control call (s)")
+    budget_s: float = Field(
+        22.0,
+        gt=0,
+        le=600,
+        description="wall-time budget of one control call (s): POLISH_MAX_S, the polish guard and persisting",
+    )
     milp_fallback_s: float = Field(
         5.0, gt=0, le=600, description="time limit of the MILP fallback rung (s), within the budget"
     )
@@ -158,14 +163,14 @@ class Settings(BaseSettings):
     )
     polish_mip_gap: float = Field(1e-3, gt=0, lt=1, description="the polish stops once it proves this relative gap")
     polish_target_gap: float = Field(
-        0.01,
+        0.001,
         gt=0,
         lt=1,
         description="relative certified gap an answer should reach: "
         "one still above it at the POLISH_S cap is polished on, up to POLISH_MAX_S",
     )
     polish_max_s: float = Field(
-        8.0,
+        20.0,
         ge=0,
         le=600,
         description="the polish of an answer whose certified gap is above "
