@@ -56,20 +56,20 @@ services:
       RESCHED_MIGRATE_ON_STARTUP: "false"
       RESCHED_CASE: ${RESCHED_CASE:-beijing}
       RESCHED_HORIZON: ${RESCHED_HORIZON:-40}
-      RESCHED_BUDGET_S: ${RESCHED_BUDGET_S:-10}
+      RESCHED_BUDGET_S: ${RESCHED_BUDGET_S:-22}
       RESCHED_MAX_CONCURRENCY: ${RESCHED_MAX_CONCURRENCY:-2}
       RESCHED_QUEUE_SIZE: ${RESCHED_QUEUE_SIZE:-64}
-      RESCHED_QUEUE_WAIT_S: ${RESCHED_QUEUE_WAIT_S:-30}
+      RESCHED_QUEUE_WAIT_S: ${RESCHED_QUEUE_WAIT_S:-90}
       RESCHED_RETENTION_DAYS: ${RESCHED_RETENTION_DAYS:-30}
       RESCHED_LOG_FORMAT: ${RESCHED_LOG_FORMAT:-text}
       RESCHED_SHADOW_MILP: ${RESCHED_SHADOW_MILP:-false}
-      RESCHED_GRACEFUL_SHUTDOWN_S: "15"
+      RESCHED_GRACEFUL_SHUTDOWN_S: "30"
     ports:
       - "${RESCHED_PUBLISH:-127.0.0.1:8000}:8000"
     volumes:
       - resched-data:/var/lib/resched
     # Longer than RESCHED_GRACEFUL_SHUTDOWN_S: docker sends SIGKILL only after uvicorn had its time to drain.
-    stop_grace_period: 30s
+    stop_grace_period: 40s
     depends_on:
       postgres:
         condition: service_healthy

@@ -245,7 +245,12 @@ class Settings(BaseSettings):
     queue_size: int = Field(
         64, ge=0, le=10_000, description="requests that may wait for a worker (FIFO); one more gets 429 at once"
     )
-    queue_wait_s: float = Field(30.0, gt=0, le=3600, description="longest wait in the queue (s); then 429")
+    queue_wait_s: float = Field(
+        90.0,
+        gt=0,
+        le=3600,
+        description="longest wait in the queue (s); then 429. Three calls at the budget fit in it",
+    )
     migrate_on_startup: bool = Field(True, description="run Alembic migrations to head at start-up")
     warm_delay_s: float = Field(0.0, ge=0, le=600, description="wait before loading models (staged roll-outs, tests)")
     graceful_shutdown_s: float = Field(30.0, ge=0, description="time uvicorn gives in-flight requests on shutdown (s)")

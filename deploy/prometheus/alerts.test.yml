@@ -79,17 +79,41 @@ tests:
                 More than 25 % of the decisions of the last 30 min were not from an ensemble network. See the
                 "Decision sources" panel; consider retraining the ensemble or raising RESCHED_BUDGET_S.
 
-  # Replica a: every request between 0.5 s and 10 s; replica b: all under 0.5 s. Pooled over the job,
-  # p95 interpolates to 0.5 + 0.9 x 9.5 = 9.05 s, above 5 s.
+  # Normal operation at nominal demand: per minute 7 answers under 1 s and one extended to 20 s (the budget by
+  # need). p50 interpolates to 4 / 7 = 0.57 s, p95 to 10 + 0.6 x 10 = 16 s: neither latency alert fires.
   - interval: 1m
     input_series:
-      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="0.5"}'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="1.0"}'
+        values: '0+7x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="5.0"}'
+        values: '0+7x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="10.0"}'
+        values: '0+7x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="20.0"}'
+        values: '0+8x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="30.0"}'
+        values: '0+8x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="+Inf"}'
+        values: '0+8x120'
+    alert_rule_test:
+      - {eval_time: 90m, alertname: ReschedLatencyP50High, exp_alerts: []}
+      - {eval_time: 90m, alertname: ReschedLatencyP95High, exp_alerts: []}
+
+  # Replica a: every request between 5 s and 10 s; replica b: all under 1 s, a third as many. Pooled over the
+  # job, the median rank 2 of 4 per minute lies in a's bucket: 5 + (2 - 1) / 3 x 5 = 6.67 s, above 5 s.
+  - interval: 1m
+    input_series:
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="1.0"}'
+        values: '0x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="5.0"}'
         values: '0x120'
       - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="10.0"}'
-        values: '0+1x120'
+        values: '0+3x120'
       - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="+Inf"}'
+        values: '0+3x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="1.0"}'
         values: '0+1x120'
-      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="0.5"}'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="5.0"}'
         values: '0+1x120'
       - series: 'resched_stage_seconds_bucket{job="resched", instance="b:8000", stage="total", le="10.0"}'
         values: '0+1x120'
@@ -97,14 +121,41 @@ tests:
         values: '0+1x120'
     alert_rule_test:
       - eval_time: 90m
+        alertname: ReschedLatencyP50High
+        exp_alerts:
+          - exp_labels: {severity: warning, job: resched}
+            exp_annotations:
+              summary: "median rescheduling latency 6.667s"
+              description: >-
+                The median total request time over the last hour is above the 5 s polish cap. Check the per-stage
+                latency panel (solve vs infer vs persist), the CPU limits and thread settings, and whether the
+                answers are out of distribution.
+      - {eval_time: 90m, alertname: ReschedLatencyP95High, exp_alerts: []}
+
+  # Per minute 9 answers under 1 s and one that waited in the queue, between 20 s and 30 s: p95 interpolates to
+  # 20 + 0.5 x 10 = 25 s, above the 22 s budget; the median stays under 1 s.
+  - interval: 1m
+    input_series:
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="1.0"}'
+        values: '0+9x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="20.0"}'
+        values: '0+9x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="30.0"}'
+        values: '0+10x120'
+      - series: 'resched_stage_seconds_bucket{job="resched", instance="a:8000", stage="total", le="+Inf"}'
+        values: '0+10x120'
+    alert_rule_test:
+      - {eval_time: 90m, alertname: ReschedLatencyP50High, exp_alerts: []}
+      - eval_time: 90m
         alertname: ReschedLatencyP95High
         exp_alerts:
           - exp_labels: {severity: warning, job: resched}
             exp_annotations:
-              summary: "p95 rescheduling latency 9.05s"
+              summary: "p95 rescheduling latency 25s"
               description: >-
-                The 95th percentile of the total request time over the last hour is above 5 s. Check the
-                per-stage latency panel (solve vs infer vs persist) and the CPU limits / thread settings.
+                The 95th percentile of the total request time over the last hour is above the 22 s control budget:
+                requests wait for a solver worker or persisting is slow. Check the queue and persist stages of the
+                per-stage latency panel, RESCHED_MAX_CONCURRENCY against the pod's CPU, and the database.
 
   # Every decision of an hour and more extended its polish; one in ten ended at the limit (10 % > 5 %): it fires
   # once that has lasted an hour. One in fifty (2 %) stays quiet.

@@ -40,21 +40,43 @@ groups:
             More than 25 % of the decisions of the last 30 min were not from an ensemble network. See the
             "Decision sources" panel; consider retraining the ensemble or raising RESCHED_BUDGET_S.
 
-      - alert: ReschedLatencyP95High
-        # End-to-end p95 of POST /reschedule over the last hour above 5 s, half the default control budget
-        # (RESCHED_BUDGET_S = 10 s): answers get close to the budget, where ensemble members are cut short.
+      - alert: ReschedLatencyP50High
+        # End-to-end median of POST /reschedule over the last hour above 5 s, the polish cap (RESCHED_POLISH_S):
+        # at nominal demand most answers are certified well before it (p50 about 0.5-1 s), so the typical answer
+        # is slow: the host is short of CPU, the thread settings are off, or the whole day's demand is far from
+        # the training range (ReschedOutOfDistribution). The p95 is no guide to the typical answer: by design
+        # about one in eight answers at nominal demand takes the budget by need, up to RESCHED_POLISH_MAX_S.
         expr: |
-          histogram_quantile(0.95,
+          histogram_quantile(0.5,
             sum by (job, le) (rate(resched_stage_seconds_bucket{job="resched", stage="total"}[1h]))
           ) > 5
         for: 15m
         labels:
           severity: warning
         annotations:
+          summary: "median rescheduling latency {{ $value | humanizeDuration }}"
+          description: >-
+            The median total request time over the last hour is above the 5 s polish cap. Check the per-stage
+            latency panel (solve vs infer vs persist), the CPU limits and thread settings, and whether the
+            answers are out of distribution.
+
+      - alert: ReschedLatencyP95High
+        # End-to-end p95 of POST /reschedule over the last hour above 22 s, the control budget (RESCHED_BUDGET_S):
+        # a control call ends within it, so one answer in 20 that takes longer waited in the queue for a solver
+        # worker or took long to persist. Extended answers (up to RESCHED_POLISH_MAX_S = 20 s) stay below it.
+        expr: |
+          histogram_quantile(0.95,
+            sum by (job, le) (rate(resched_stage_seconds_bucket{job="resched", stage="total"}[1h]))
+          ) > 22
+        for: 15m
+        labels:
+          severity: warning
+        annotations:
           summary: "p95 rescheduling latency {{ $value | humanizeDuration }}"
           description: >-
-            The 95th percentile of the total request time over the last hour is above 5 s. Check the
-            per-stage latency panel (solve vs infer vs persist) and the CPU limits / thread settings.
+            The 95th percentile of the total request time over the last hour is above the 22 s control budget:
+            requests wait for a solver worker or persisting is slow. Check the queue and persist stages of the
+            per-stage latency panel, RESCHED_MAX_CONCURRENCY against the pod's CPU, and the database.
 
       - alert: ReschedCertifiedGapAboveTarget
         # Answers whose certified gap was still above RESCHED_POLISH_TARGET_GAP when the polish had used all of
@@ -127,7 +149,8 @@ groups:
 
       - alert: ReschedOverloaded
         # 429s: the admission queue was full or a request waited past RESCHED_QUEUE_WAIT_S. The defaults
-        # absorb bursts of 8 concurrent clients without one, so any 429 means capacity is short.
+        # absorb bursts of 8 concurrent clients without one (the last waits behind at most three calls of up to
+        # the 22 s budget, 66 s < 90 s), so any 429 means capacity is short.
         expr: sum by (job) (increase(resched_requests_total{job="resched", outcome="overloaded"}[15m])) > 0
         labels:
           severity: warning

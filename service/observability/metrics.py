@@ -41,7 +41,9 @@ OUTCOMES = (
     "error",
 )
 STAGES = ("queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total")
-STAGE_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0, 240.0)
+# 5 and 22 are the default polish cap and control budget, the thresholds of the latency alerts (alerts.yml): an
+# answer extended up to POLISH_MAX_S (20 s) and persisted stays in the 22 s bucket.
+STAGE_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 15.0, 22.0, 30.0, 60.0, 120.0, 240.0)
 
 requests_total = Counter("resched_requests", "POST /reschedule requests by outcome", ["outcome"], registry=REGISTRY)
 stage_seconds = Histogram(

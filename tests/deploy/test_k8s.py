@@ -136,10 +136,10 @@ def test_shutdown_grace_covers_prestop_and_drain(deployment, container, config):
     assert sleep[0] == "sleep"
     pre_stop = _seconds(sleep[1])
     graceful = _seconds(config["RESCHED_GRACEFUL_SHUTDOWN_S"])
-    assert grace > pre_stop > graceful > 0
+    assert grace > pre_stop > 0 and graceful > 0
     # SIGTERM comes after preStop, so the drain happens after it: both must fit before SIGKILL.
     assert grace >= pre_stop + graceful + 5
-    # The drain must outlast one control call at its budget.
+    # The drain must outlast one control call at its budget (an extended answer and its persisting).
     assert graceful > _seconds(config["RESCHED_BUDGET_S"])
 
 

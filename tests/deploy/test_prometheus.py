@@ -7,6 +7,8 @@ import subprocess
 
 import pytest
 
+from service.observability.metrics import STAGE_BUCKETS
+from service.settings import Settings
 from tests.deploy.contract import CONTROL_STEP_S, PROMETHEUS, load_yaml_documents
 
 ALERTS = PROMETHEUS / "alerts.yml"
@@ -48,7 +50,13 @@ def _rules() -> dict[str, dict]:
 
 def test_required_alerts_exist():
     rules = _rules()
-    for name in ("ReschedNoRecentDecision", "ReschedFallbackShareHigh", "ReschedLatencyP95High", "ReschedNotReady"):
+    for name in (
+        "ReschedNoRecentDecision",
+        "ReschedFallbackShareHigh",
+        "ReschedLatencyP50High",
+        "ReschedLatencyP95High",
+        "ReschedNotReady",
+    ):
         assert name in rules, name
     for name, r in rules.items():
         assert r["labels"]["severity"] in ("critical", "warning", "info"), name
@@ -67,9 +75,21 @@ def test_fallback_share_is_a_ratio_of_decisions():
     assert 'source=~"fallback:.*"' in expr and expr.count("resched_decisions_total") == 2
 
 
-def test_latency_alert_is_p95_of_total():
-    expr = _rules()["ReschedLatencyP95High"]["expr"]
-    assert "histogram_quantile(0.95" in expr and 'stage="total"' in expr
+def _threshold(expr: str) -> float:
+    return float(expr.rsplit(">", 1)[1])
+
+
+def test_latency_alerts_watch_the_median_and_the_budget():
+    """The median against the polish cap (the typical answer), the p95 against the control budget: answers the
+    budget by need extends (up to POLISH_MAX_S) stay below it, and each threshold is a bucket edge, so the alert
+    reads exactly whether more than half (one in 20) of the answers took longer."""
+    rules, defaults = _rules(), Settings.model_fields
+    p50, p95 = rules["ReschedLatencyP50High"]["expr"], rules["ReschedLatencyP95High"]["expr"]
+    assert "histogram_quantile(0.5," in p50 and "histogram_quantile(0.95," in p95
+    assert 'stage="total"' in p50 and 'stage="total"' in p95
+    assert _threshold(p50) == defaults["polish_s"].default
+    assert _threshold(p95) == defaults["budget_s"].default > defaults["polish_max_s"].default + 1
+    assert {_threshold(p50), _threshold(p95)} <= set(STAGE_BUCKETS)
 
 
 def test_out_of_distribution_alert_is_a_lasting_share_of_answers():

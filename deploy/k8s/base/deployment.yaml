@@ -2,8 +2,8 @@
 # sharing one PostgreSQL. Idempotent request_id holds across replicas by a unique constraint in the database.
 #
 # Shutdown: the pod leaves the Service endpoints while preStop sleeps (20 s, so no new request is routed
-# to it), then uvicorn gets SIGTERM and drains in-flight requests for RESCHED_GRACEFUL_SHUTDOWN_S (15 s).
-# terminationGracePeriodSeconds (45 s) covers both with margin before SIGKILL.
+# to it), then uvicorn gets SIGTERM and drains in-flight requests for RESCHED_GRACEFUL_SHUTDOWN_S (30 s).
+# terminationGracePeriodSeconds (60 s) covers both with margin before SIGKILL.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -34,7 +34,7 @@ spec:
         prometheus.io/port: "8000"
         prometheus.io/path: /metrics
     spec:
-      terminationGracePeriodSeconds: 45
+      terminationGracePeriodSeconds: 60
       automountServiceAccountToken: false
       securityContext:
         runAsNonRoot: true
