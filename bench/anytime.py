@@ -159,6 +159,8 @@ def run_one(
         "polish_reason": p and p.reason,
         "timings": res.timings,
         "descent_moves": p and p.descent_moves,
+        "extended": p and p.extended,
+        "extension_end": p and p.extension_end,
         "attempts": [[a.source, a.status, round(a.time, 4), a.iterations] for a in res.attempts],
     }
 
@@ -178,6 +180,7 @@ def summarise(rows: list[dict], polish: list[float]) -> dict:
     out = {}
     for ps in polish:
         mine = [r for r in rows if r["polish_s"] == ps]
+        extended = [r for r in mine if r.get("extended")]
         block = {
             "latency_s": stats([r["latency_s"] for r in mine]),
             "cpu_s": stats([r.get("cpu_s") for r in mine]),
@@ -193,6 +196,7 @@ def summarise(rows: list[dict], polish: list[float]) -> dict:
                 "polish": {
                     o: sum(r["polish"] == o for r in sel) for o in ("improved", "unchanged", "failed", "skipped")
                 },
+                "extended": sum(bool(r.get("extended")) for r in sel),
             }
         block["targets_met"] = {
             "gap_to_optimum_mean_le_0.1_pct_every_part": all(
@@ -202,7 +206,12 @@ def summarise(rows: list[dict], polish: list[float]) -> dict:
                 block[p]["gap_to_optimum_pct"].get("max", 9e9) <= 0.5 for p, _, _ in PARTS
             ),
             "certified_gap_le_1_pct_every_answer": block["all"]["certified_gap_pct"].get("max", 9e9) <= 1.0,
-            "latency_max_le_cap_plus_1_s": block["latency_s"]["max"] <= ps + 1.0,
+            # An answer the budget by need extends (certified above the target at the cap) may end up to
+            # POLISH_MAX_S after the request; every other answer within the cap.
+            "latency_max_le_cap_plus_1_s": max((r["latency_s"] for r in mine if not r.get("extended")), default=0)
+            <= ps + 1.0,
+            "latency_max_le_polish_max_plus_1_s_extended": max((r["latency_s"] for r in extended), default=0)
+            <= max(ps, SERVED.polish_max_s) + 1.0,
         }
         out[f"polish_{ps:g}s"] = block
     return out
@@ -216,13 +225,15 @@ def report(summary: dict) -> str:
         "",
         f"`python -m bench.anytime` on {summary['machine']}, models {summary.get('models', '-')}; "
         f"{summary['shared_machine']}. Budget "
-        f"{summary['budget_s']:g} s, descent share {summary.get('descent_share', 0):g} of the polish cap. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
+        f"{summary['budget_s']:g} s, descent share {summary.get('descent_share', 0):g} of the polish cap, "
+        f"past it up to {summary.get('polish_max_s', 0):g} s while the certified gap is above "
+        f"{summary.get('polish_target_gap', 0) * 100:g} %. Reference: MILP at mip_rel_gap 1e-4, {ref['time_limit_s']:g} s limit, optimal on "
         f"{ref['optimal']} of {summary['states']} (the others: best known). Gap to optimum = (objective - "
         "reference) / reference; certified gap = (objective - bound) / objective; both in %.",
         "",
         "| polish | part | latency p50 / max (s) | CPU p50 / max (s) | gap to optimum mean / max | certified mean / max "
-        "| improved / unchanged / failed / skipped |",
-        "|---|---|---|---|---|---|---|",
+        "| improved / unchanged / failed / skipped | extended past the cap |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, block in summary["results"].items():
         for part in ("morning", "midday", "afternoon", "all"):
@@ -236,7 +247,7 @@ def report(summary: dict) -> str:
                 f"| {f(cpu, 'p50', '.2f')} / {f(cpu, 'max', '.2f')} "
                 f"| {f(g, 'mean', '.3f')} / {f(g, 'max', '.3f')} ({g['n']}) | {f(c, 'mean', '.3f')} / "
                 f"{f(c, 'max', '.3f')} ({c['n']}) | {po['improved']} / {po['unchanged']} / {po['failed']} / "
-                f"{po['skipped']} |"
+                f"{po['skipped']} | {b.get('extended', '-')} |"
             )
     lines += ["", "Targets (issue 16) per polish setting:", ""]
     for name, block in summary["results"].items():
@@ -316,6 +327,8 @@ def main() -> int:
         "case": args.case,
         "states": len(states),
         "budget_s": args.budget,
+        "polish_target_gap": SERVED.polish_target_gap,
+        "polish_max_s": SERVED.polish_max_s,
         "machine": platform.platform(),
         "descent_share": args.descent_share,
         "models": json.loads((args.models / "manifest.json").read_text())["version"],
