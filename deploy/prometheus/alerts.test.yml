@@ -157,31 +157,34 @@ tests:
                 requests wait for a solver worker or persisting is slow. Check the queue and persist stages of the
                 per-stage latency panel, RESCHED_MAX_CONCURRENCY against the pod's CPU, and the database.
 
-  # Every decision of an hour and more extended its polish; one in ten ended at the limit (10 % > 5 %): it fires
-  # once that has lasted an hour. One in fifty (2 %) stays quiet.
+  # Job resched: one schedule in ten certified above 1 % (10 % > 5 %): fires once that has lasted an hour.
+  # Job quiet: one in fifty above 1 % (2 %), and one in ten reaching POLISH_MAX_S above the 0.1 % target but
+  # certified within 1 % (the budget by need at nominal demand): stays quiet.
   - interval: 5m
     input_series:
-      - series: 'resched_decisions_total{job="resched", instance="a:8000", source="demand:load@0.75+descent"}'
+      - series: 'resched_certified_gap_ratio_bucket{job="resched", instance="a:8000", le="0.01"}'
+        values: '0+9x36'
+      - series: 'resched_certified_gap_ratio_count{job="resched", instance="a:8000"}'
         values: '0+10x36'
-      - series: 'resched_polish_extended_total{job="resched", instance="a:8000", ended="limit"}'
-        values: '0+1x36'
-      - series: 'resched_decisions_total{job="quiet", instance="b:8000", source="network:0"}'
+      - series: 'resched_certified_gap_ratio_bucket{job="quiet", instance="b:8000", le="0.01"}'
+        values: '0+49x36'
+      - series: 'resched_certified_gap_ratio_count{job="quiet", instance="b:8000"}'
         values: '0+50x36'
       - series: 'resched_polish_extended_total{job="quiet", instance="b:8000", ended="limit"}'
-        values: '0+1x36'
+        values: '0+5x36'
     alert_rule_test:
-      - {eval_time: 45m, alertname: ReschedCertifiedGapAboveTarget, exp_alerts: []}
+      - {eval_time: 45m, alertname: ReschedCertifiedGapHigh, exp_alerts: []}
       - eval_time: 180m
-        alertname: ReschedCertifiedGapAboveTarget
+        alertname: ReschedCertifiedGapHigh
         exp_alerts:
           - exp_labels: {severity: warning, job: resched}
             exp_annotations:
-              summary: "10% of answers stay above the target gap"
+              summary: "10% of answers are certified above 1 %"
               description: >-
-                More than 5 % of the decisions of the last hour ended their polish at RESCHED_POLISH_MAX_S with a
-                certified gap above RESCHED_POLISH_TARGET_GAP (quality.extended of each answer says by how much).
-                See the "Polishes past the cap" panel; check the demand against the training range, the CPU
-                limits, or raise RESCHED_POLISH_MAX_S with RESCHED_BUDGET_S.
+                More than 5 % of the schedules served in the last hour have a certified gap above 1 % after the
+                polish (quality.certified_gap_pct; quality.extended says how long each polished). See the
+                "Certified gap" and "Polishes past the cap" panels; check the demand against the training range,
+                the CPU limits, or raise RESCHED_POLISH_MAX_S with RESCHED_BUDGET_S.
 
   # One of two replicas not ready: a warning for it, no critical. Both not ready: the critical too.
   - interval: 1m

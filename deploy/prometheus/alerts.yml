@@ -78,26 +78,27 @@ groups:
             requests wait for a solver worker or persisting is slow. Check the queue and persist stages of the
             per-stage latency panel, RESCHED_MAX_CONCURRENCY against the pod's CPU, and the database.
 
-      - alert: ReschedCertifiedGapAboveTarget
-        # Answers whose certified gap was still above RESCHED_POLISH_TARGET_GAP when the polish had used all of
-        # RESCHED_POLISH_MAX_S (or the budget): the service knows they may be far from the optimum. A few a day
-        # are expected on unusual demand; a steady share means the models or the time budget no longer fit.
+      - alert: ReschedCertifiedGapHigh
+        # Served schedules whose certified gap is above 1 % (issue 30: 99 % of the answers within it): the
+        # service knows they may be far from the optimum even after the budget by need. A few a day are expected
+        # on unusual demand; a steady share means the models or the time budget no longer fit. Not the answers
+        # that reached RESCHED_POLISH_MAX_S above RESCHED_POLISH_TARGET_GAP (0.1 %): at nominal demand about
+        # one in 15 does, at a certified 0.3 % and a true gap far below ("Polishes past the cap" panel).
         expr: |
           (
-            sum by (job) (increase(resched_polish_extended_total{job="resched", ended="limit"}[1h]))
-          /
-            sum by (job) (increase(resched_decisions_total{job="resched"}[1h]))
+            1 - sum by (job) (increase(resched_certified_gap_ratio_bucket{job="resched", le="0.01"}[1h]))
+              / sum by (job) (increase(resched_certified_gap_ratio_count{job="resched"}[1h]))
           ) > 0.05
         for: 1h
         labels:
           severity: warning
         annotations:
-          summary: "{{ $value | humanizePercentage }} of answers stay above the target gap"
+          summary: "{{ $value | humanizePercentage }} of answers are certified above 1 %"
           description: >-
-            More than 5 % of the decisions of the last hour ended their polish at RESCHED_POLISH_MAX_S with a
-            certified gap above RESCHED_POLISH_TARGET_GAP (quality.extended of each answer says by how much).
-            See the "Polishes past the cap" panel; check the demand against the training range, the CPU
-            limits, or raise RESCHED_POLISH_MAX_S with RESCHED_BUDGET_S.
+            More than 5 % of the schedules served in the last hour have a certified gap above 1 % after the
+            polish (quality.certified_gap_pct; quality.extended says how long each polished). See the
+            "Certified gap" and "Polishes past the cap" panels; check the demand against the training range,
+            the CPU limits, or raise RESCHED_POLISH_MAX_S with RESCHED_BUDGET_S.
 
       - alert: ReschedNotReady
         # A process that is up but not ready: models failed to load or warm, or the database is unreachable.
