@@ -27,7 +27,6 @@ import json
 import logging
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import fields, replace
@@ -45,6 +44,7 @@ from service.control.registry import load_predictor
 from service.mpc.state import MpcState
 from service.network.case import Network
 from service.network.loader import load_case
+from service.revision import source_revision
 from service.settings import Settings
 
 REPO = Path(__file__).resolve().parents[1]
@@ -252,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         "label": args.label,
         "command": "python -m bench.robust " + " ".join(argv or sys.argv[1:]),
         "models": predictor.version,
-        "revision": _revision(),
+        "revision": source_revision(),
         "machine": platform.platform(),
         "cpus": os.cpu_count(),
         "loadavg_start": load0,
@@ -313,18 +313,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _config_json(cfg: ControlConfig) -> dict:
     return {f.name: getattr(cfg, f.name) for f in fields(cfg) if isinstance(getattr(cfg, f.name), (int, float, bool))}
-
-
-def _revision() -> str | None:
-    try:
-        return (
-            subprocess.run(
-                ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10
-            ).stdout.strip()
-            or None
-        )
-    except OSError:
-        return None
 
 
 if __name__ == "__main__":
