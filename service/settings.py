@@ -166,8 +166,8 @@ class Settings(BaseSettings):
         0.001,
         gt=0,
         lt=1,
-        description="relative certified gap an answer should reach: "
-        "one still above it at the POLISH_S cap is polished on, up to POLISH_MAX_S",
+        description="relative certified gap an answer should reach: one whose first plan is certified above "
+        "it may take the scan, the descent and the polish past the POLISH_S cap, up to POLISH_MAX_S",
     )
     polish_max_s: float = Field(
         20.0,
