@@ -24,8 +24,8 @@ sys.path.insert(0, str(HERE.parent))
 
 from fastapi.testclient import TestClient  # noqa: E402
 
-from service.api.app import create_app  # noqa: E402
 from lab.simulation.dispatch import _pretty  # noqa: E402
+from service.api.app import create_app  # noqa: E402
 from service.settings import load_settings  # noqa: E402
 
 
@@ -37,19 +37,22 @@ def main() -> int:
     args = ap.parse_args()
     full_request = json.loads((HERE / "reschedule-request.json").read_text())
     request = {k: v for k, v in full_request.items() if k != "lines"}
-    request |= {"request_id": "example-decision-1", "service_day": "2026-12-16",
-                "lines": [{k: v for k, v in ln.items() if k != "rates"} for ln in full_request["lines"]]}
+    request |= {
+        "request_id": "example-decision-1",
+        "service_day": "2026-12-16",
+        "lines": [{k: v for k, v in ln.items() if k != "rates"} for ln in full_request["lines"]],
+    }
     with tempfile.TemporaryDirectory() as tmp:
-        settings = load_settings(case="beijing", data_dir=Path(tmp) / "data", database_url=None,
-                                 models_dir=args.models)
+        settings = load_settings(case="beijing", data_dir=Path(tmp) / "data", database_url=None, models_dir=args.models)
         with TestClient(create_app(settings)) as client:
             t = time.time()
             while client.get("/readyz").status_code != 200:
                 if client.get("/models").json()["state"] == "failed" or time.time() - t > 600:
                     raise SystemExit(f"not ready: {client.get('/readyz').text}")
                 time.sleep(0.2)
-            r = client.post("/reschedule", params={"view": "decision"}, json=request,
-                            headers={"accept-encoding": "identity"})
+            r = client.post(
+                "/reschedule", params={"view": "decision"}, json=request, headers={"accept-encoding": "identity"}
+            )
             if r.status_code != 200 or r.json()["status"] != "ok":
                 raise SystemExit(f"HTTP {r.status_code}: {r.text[:500]}")
             answer = r.json()
@@ -58,8 +61,10 @@ def main() -> int:
             wire_bytes = int(wire.headers["content-length"])
     (HERE / "reschedule-decision-request.json").write_text(_pretty(request))
     (HERE / "reschedule-decision-answer.json").write_text(_pretty(answer))
-    print(f"decision view: {len(r.content)} bytes; full view: {len(full.content)} bytes, "
-          f"{wire_bytes} bytes gzip-compressed on the wire ({len(gzip.compress(full.content, 9))} at level 9)")
+    print(
+        f"decision view: {len(r.content)} bytes; full view: {len(full.content)} bytes, "
+        f"{wire_bytes} bytes gzip-compressed on the wire ({len(gzip.compress(full.content, 9))} at level 9)"
+    )
     return 0
 
 
