@@ -209,8 +209,8 @@ TripId = Annotated[
 
 class AttemptOut(_Out):
     source: str = Field(
-        description="network:<rank>, fallback:shift, fallback:keep_order, fallback:milp, infer, "
-        "bound:lp_relaxation, descent or polish"
+        description="network:<rank>, network:<rank>+planned_order (that member's compositions in the planned "
+        "train order), fallback:shift, fallback:keep_order, fallback:milp, infer, bound:lp_relaxation, descent or polish"
     )
     status: str = Field(description="solver status (optimal, infeasible, time_limit, ...) or an error")
     time_s: float = Field(description="wall time of the attempt (s)")
@@ -238,7 +238,8 @@ class PolishOut(_Out):
 
 class Provenance(_Out):
     source: str | None = Field(
-        description="network:<rank> (0 = best), a plan the scan checked beside the "
+        description="network:<rank> (0 = best; network:<rank>+planned_order when no member's own plan was "
+        "feasible and that member's compositions were, in the planned train order), a plan the scan checked beside the "
         "networks' (demand:load@<factor>, demand:line, uniform:<units> built from "
         "the state's demand; shift, the stream's previous plan) or "
         "fallback:<rung>, with +descent when the descent improved it and +polish "

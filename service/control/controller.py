@@ -2,8 +2,10 @@
 
 For each ensemble member in rank order the predicted integers are fixed and the LP is solved warm on one
 ``LpSession``; the first feasible one wins. With ``top_k > 1`` members are solved ``top_k`` at a time in
-threads (each its own ``Highs``) and the cheapest feasible of the batch wins. When no member is feasible the
-ladder is (a) the shifted previous plan, (b) minimum composition in the planned order, (c) a short MILP.
+threads (each its own ``Highs``) and the cheapest feasible of the batch wins. When no member's plan is feasible,
+each member's compositions are tried again in the planned train order (``network:<rank>+planned_order``). When
+none of those is feasible either the ladder is (a) the shifted previous plan, (b) minimum composition in the
+planned order, (c) a short MILP.
 The whole call keeps to a wall-time budget: every solve gets the time that is left.
 
 An LP-checked answer then takes the anytime step (:mod:`service.control.anytime`): certificate, scan, descent and
@@ -23,10 +25,12 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
+
 from service.control.anytime import Anytime, Call, solve_fixed
 from service.control.config import ControlConfig
 from service.control.fallback import initial_plan, shifted_plan
-from service.control.outcome import KEEP_ORDER, MILP, SHIFT, Attempt, ControlResult, ControlStatus
+from service.control.outcome import KEEP_ORDER, MILP, PLANNED_ORDER, SHIFT, Attempt, ControlResult, ControlStatus
 from service.control.polish import BoundSource, Polish, PolishOutcome, Quality
 from service.control.predictor import InDistribution, Predictor, ScreenedPredictor, StagedPredictor
 from service.control.streams import DEFAULT_STREAM, StreamCache
@@ -171,24 +175,30 @@ class Controller:
                 polished=done.polish,
             )
 
-        # --- the ensemble
+        # --- the ensemble: each member's plan, then each member's compositions in the planned train order. Far
+        # from the training demand it is a member's return pattern that fails (at every line x2.5 at midday every
+        # member's plan is infeasible, and its units in the planned order are within 0.005 % of the optimum).
         tried = 0
         k = max(1, cfg.top_k)
-        for start in range(0, len(candidates), k):
-            if deadline - clock() <= 0:
-                return finish(
-                    ControlStatus.BUDGET_EXHAUSTED,
-                    None,
-                    None,
-                    tried,
-                    f"the {cfg.budget_s} s budget ran out after {tried} ensemble members",
-                )
-            batch = list(enumerate(candidates[start : start + k], start))
-            tried += len(batch)
-            wins = self._solve_batch(session, batch, deadline, attempts)
-            if wins:
-                rank, res, model = min(wins, key=lambda w: (w[1].objective, w[0]))
-                return conclude(f"network:{rank}", res, model, tried)
+        planned = keep_order(self.network, state.horizon).order
+        own = list(enumerate(candidates))
+        reordered = [(r, Integers(c.units, planned)) for r, c in own if not _same_order(c.order, planned)]
+        for plans, suffix in ((own, ""), (reordered, PLANNED_ORDER)):
+            for start in range(0, len(plans), k):
+                if deadline - clock() <= 0:
+                    return finish(
+                        ControlStatus.BUDGET_EXHAUSTED,
+                        None,
+                        None,
+                        tried,
+                        f"the {cfg.budget_s} s budget ran out after {tried} ensemble members",
+                    )
+                batch = plans[start : start + k]
+                tried = max(tried, batch[-1][0] + 1)
+                wins = self._solve_batch(session, batch, deadline, attempts, suffix)
+                if wins:
+                    rank, res, model = min(wins, key=lambda w: (w[1].objective, w[0]))
+                    return conclude(f"network:{rank}{suffix}", res, model, tried)
 
         # --- the fallback ladder
         prev = warm.previous
@@ -257,13 +267,14 @@ class Controller:
     ) -> MpcResult:
         return solve_fixed(model, source, ints, time_limit, attempts, self.clock)
 
-    def _solve_batch(self, session: LpSession, batch, deadline: float, attempts: list[Attempt]):
-        """Solve ``[(rank, integers)]``; returns the feasible ones as ``(rank, result, model)``."""
+    def _solve_batch(self, session: LpSession, batch, deadline: float, attempts: list[Attempt], suffix: str = ""):
+        """Solve ``[(rank, integers)]`` (attempts named ``network:<rank><suffix>``); returns the feasible ones as
+        ``(rank, result, model)``."""
         if len(batch) == 1 or self._pool is None:
             out = []
             for rank, ints in batch:
                 res = self._attempt(
-                    session.model, f"network:{rank}", ints, max(deadline - self.clock(), 1e-3), attempts
+                    session.model, f"network:{rank}{suffix}", ints, max(deadline - self.clock(), 1e-3), attempts
                 )
                 if res.status.feasible:
                     out.append((rank, res, session.model))
@@ -273,7 +284,7 @@ class Controller:
             i, (rank, ints) = i_rank_ints
             model = session.model if i == 0 else HighsModel(session.problem, self.config.highs_threads)
             local: list[Attempt] = []
-            res = self._attempt(model, f"network:{rank}", ints, max(deadline - self.clock(), 1e-3), local)
+            res = self._attempt(model, f"network:{rank}{suffix}", ints, max(deadline - self.clock(), 1e-3), local)
             return rank, res, model, local
 
         out = []
@@ -282,6 +293,13 @@ class Controller:
             if res.status.feasible:
                 out.append((rank, res, model))
         return out
+
+
+def _same_order(order, planned) -> bool:
+    """Whether a plan's order rows are the planned ones already (then the second pass would repeat its LP)."""
+    return len(order) == len(planned) and all(
+        np.shape(o) == np.shape(p) and bool(np.all(np.asarray(o) == p)) for o, p in zip(order, planned)
+    )
 
 
 def _basis_of(model: HighsModel):

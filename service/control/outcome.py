@@ -15,6 +15,7 @@ from service.mpc.state import Decision
 
 FALLBACK = "fallback:"  # the prefix of every answer the ladder started: no network gave a feasible plan
 SHIFT, KEEP_ORDER, MILP = FALLBACK + "shift", FALLBACK + "keep_order", FALLBACK + "milp"
+PLANNED_ORDER = "+planned_order"  # after network:<rank>: that member's compositions in the planned train order
 POLISH, RELAXATION, DESCENT = "polish", "bound:lp_relaxation", "descent"  # attempts of the certificate and polish
 NOT_LP = frozenset({"infer", MILP, POLISH, RELAXATION, DESCENT})  # attempts that are not one fixed-integer LP solve
 

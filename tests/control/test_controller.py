@@ -5,12 +5,13 @@ import pytest
 
 from service.control.config import ControlConfig
 from service.control.controller import Controller
-from service.control.outcome import KEEP_ORDER, MILP, SHIFT, ControlStatus
+from service.control.outcome import KEEP_ORDER, MILP, PLANNED_ORDER, SHIFT, ControlStatus
 from service.control.predictor import EmptyEnsemble
 from service.control.streams import DEFAULT_STREAM
 from service.errors import StateError, UsageError
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import solve_lp
+from service.mpc.state import Integers
 from tests.control.control_support import HORIZON, FixedPredictor
 
 INFEASIBLE_UNITS = 4  # 4 units on every service of the tiny case exhausts the depot
@@ -177,3 +178,19 @@ def test_a_staged_predictor_is_timed_by_stage(tiny, plant_state):
     assert calls == ["reduce", "infer"] and res.source == "network:0" and res.timings["reduce"] == 1.0
     plain = Controller(tiny, FixedPredictor(tiny, [2])).decide(plant_state)
     assert plain.timings["reduce"] == 0.0 and plain.source == "network:0"
+
+
+def test_a_member_whose_return_pattern_fails_answers_with_its_units_in_the_planned_order(tiny, plant_state):
+    """Far from the training demand a member's order rows are what fail, not its compositions: the scan tries
+    each member's units again in the planned train order before the fallback ladder."""
+    good = keep_order(tiny, HORIZON, 2)
+    wrong_order = Integers(good.units, tuple(np.zeros_like(o) for o in good.order))
+    assert solve_lp(tiny, plant_state, wrong_order).status.value == "infeasible"
+    predictor = FixedPredictor(tiny, [])
+    predictor.candidates = [keep_order(tiny, HORIZON, INFEASIBLE_UNITS), wrong_order]
+    res = Controller(tiny, predictor).decide(plant_state)
+    assert feasible(tiny, plant_state, res) and res.source == "network:1" + PLANNED_ORDER and res.rank == 1
+    # member 0 is in the planned order already: its LP is not solved twice
+    assert [a.source for a in res.attempts][:3] == ["network:0", "network:1", "network:1" + PLANNED_ORDER]
+    assert res.networks_tried == 2
+    assert res.objective == pytest.approx(solve_lp(tiny, plant_state, good).objective, rel=1e-7)
