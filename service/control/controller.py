@@ -180,10 +180,9 @@ class Controller:
         # member's plan is infeasible, and its units in the planned order are within 0.005 % of the optimum).
         tried = 0
         k = max(1, cfg.top_k)
-        planned = keep_order(self.network, state.horizon).order
         own = list(enumerate(candidates))
-        reordered = [(r, Integers(c.units, planned)) for r, c in own if not _same_order(c.order, planned)]
-        for plans, suffix in ((own, ""), (reordered, PLANNED_ORDER)):
+        for suffix in ("", PLANNED_ORDER):
+            plans = own if not suffix else _reordered(own, keep_order(self.network, state.horizon).order)
             for start in range(0, len(plans), k):
                 if deadline - clock() <= 0:
                     return finish(
@@ -295,11 +294,16 @@ class Controller:
         return out
 
 
-def _same_order(order, planned) -> bool:
-    """Whether a plan's order rows are the planned ones already (then the second pass would repeat its LP)."""
-    return len(order) == len(planned) and all(
-        np.shape(o) == np.shape(p) and bool(np.all(np.asarray(o) == p)) for o, p in zip(order, planned)
-    )
+def _reordered(members: list[tuple[int, Integers]], planned: tuple[np.ndarray, ...]) -> list[tuple[int, Integers]]:
+    """Each member's compositions in the ``planned`` order, leaving out the members whose order rows are the
+    planned ones already (their LP would be solved twice)."""
+
+    def same(order) -> bool:
+        return len(order) == len(planned) and all(
+            np.shape(o) == np.shape(p) and bool(np.all(np.asarray(o) == p)) for o, p in zip(order, planned)
+        )
+
+    return [(r, Integers(c.units, planned)) for r, c in members if not same(c.order)]
 
 
 def _basis_of(model: HighsModel):
