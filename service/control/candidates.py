@@ -132,10 +132,11 @@ def _distinct(candidates: list[Candidate]) -> list[Candidate]:
     """The first of each set of equal plans (at light demand several rules give one unit on every train)."""
     out: list[Candidate] = []
     for c in candidates:
-        if not any(_same(c.integers, o.integers) for o in out):
+        if not any(same_plan(c.integers, o.integers) for o in out):
             out.append(c)
     return out
 
 
-def _same(a: Integers, b: Integers) -> bool:
+def same_plan(a: Integers, b: Integers) -> bool:
+    """Whether two plans have equal compositions and order rows."""
     return all(np.array_equal(x, y) for x, y in zip(a.units + a.order, b.units + b.order))

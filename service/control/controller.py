@@ -25,9 +25,8 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
-
 from service.control.anytime import Anytime, Call, solve_fixed
+from service.control.candidates import same_plan, with_planned_order
 from service.control.config import ControlConfig
 from service.control.fallback import initial_plan, shifted_plan
 from service.control.outcome import KEEP_ORDER, MILP, PLANNED_ORDER, SHIFT, Attempt, ControlResult, ControlStatus
@@ -182,7 +181,7 @@ class Controller:
         k = max(1, cfg.top_k)
         own = list(enumerate(candidates))
         for suffix in ("", PLANNED_ORDER):
-            plans = own if not suffix else _reordered(own, keep_order(self.network, state.horizon).order)
+            plans = own if not suffix else _reordered(self.network, own)
             for start in range(0, len(plans), k):
                 if deadline - clock() <= 0:
                     return finish(
@@ -294,16 +293,11 @@ class Controller:
         return out
 
 
-def _reordered(members: list[tuple[int, Integers]], planned: tuple[np.ndarray, ...]) -> list[tuple[int, Integers]]:
-    """Each member's compositions in the ``planned`` order, leaving out the members whose order rows are the
-    planned ones already (their LP would be solved twice)."""
-
-    def same(order) -> bool:
-        return len(order) == len(planned) and all(
-            np.shape(o) == np.shape(p) and bool(np.all(np.asarray(o) == p)) for o, p in zip(order, planned)
-        )
-
-    return [(r, Integers(c.units, planned)) for r, c in members if not same(c.order)]
+def _reordered(network: Network, members: list[tuple[int, Integers]]) -> list[tuple[int, Integers]]:
+    """Each member's compositions in the planned train order, leaving out the members already in it (their LP
+    would be solved twice)."""
+    planned = ((r, with_planned_order(network, c.units), c) for r, c in members)
+    return [(r, p) for r, p, c in planned if not same_plan(p, c)]
 
 
 def _basis_of(model: HighsModel):
