@@ -238,8 +238,9 @@ class PolishOut(_Out):
 
 class Provenance(_Out):
     source: str | None = Field(
-        description="network:<rank> (0 = best; network:<rank>+planned_order when no member's own plan was "
-        "feasible and that member's compositions were, in the planned train order), a plan the scan checked beside the "
+        description="network:<rank> (0 = best; network:<rank>+planned_order: that member's compositions in the "
+        "planned train order, when no member's own plan was feasible or the scan found them cheapest), a plan the "
+        "scan checked beside the "
         "networks' (demand:load@<factor>, demand:line, uniform:<units> built from "
         "the state's demand; shift, the stream's previous plan) or "
         "fallback:<rung>, with +descent when the descent improved it and +polish "

@@ -1,9 +1,12 @@
 """The anytime step after an LP-checked plan: its certificate, a scan of other plans, the descent, and the polish.
 
 The fixed-integer LP proves a plan feasible, not good. :meth:`Anytime.refine` bounds it by the LP relaxation,
-LP-checks the demand-built plans and the members after the winner (the cheapest starts the descent), runs the
-descent (:mod:`service.mpc.descent`), then the MILP polish (:mod:`service.control.polish`), each in its share of
-the polish cap; a plan the certificate leaves above ``polish_target_gap`` may use the time up to ``polish_max_s``.
+LP-checks the demand-built plans and the members' plans after the winner, each member's units in the planned
+train order too (the cheapest starts the descent), runs the descent (:mod:`service.mpc.descent`), then the MILP
+polish (:mod:`service.control.polish`), each in its share of the polish cap; a plan the certificate leaves above
+``polish_target_gap`` may use the time up to ``polish_max_s``. With the polish off and the certificate on, a
+plan certified above ``polish_target_gap`` still gives way to the cheapest of the members' plans (the networks
+alone, within the budget).
 A fallback rung's plan (the shifted previous plan, the minimum composition) takes the same step, with no member
 left to scan: when no network is feasible, the demand-built plans and the descent matter most (on a midday
 state at 2.5 times the demand the shifted plan alone was 11 % above the optimum). A plan the scan finds then is
@@ -19,9 +22,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from service.control.candidates import Candidate, own_plans
+from service.control.candidates import Candidate, member_plans, own_plans
 from service.control.config import ControlConfig
-from service.control.outcome import DESCENT, FALLBACK, POLISH, RELAXATION, Attempt
+from service.control.outcome import DESCENT, FALLBACK, PLANNED_ORDER, POLISH, RELAXATION, Attempt
 from service.control.polish import (
     MIN_POLISH_S,
     BoundSource,
@@ -67,7 +70,8 @@ def solve_fixed(
 @dataclass(frozen=True)
 class Call:
     """What the anytime step knows of its control call: the state, the stream's previous plan, the members'
-    plans in rank order, the call's start ``t0`` and ``deadline`` (clock readings), and its attempts (appended to)."""
+    plans in rank order, the call's start ``t0`` and ``deadline`` (clock readings), its attempts (appended to), and
+    how many members the controller's planned-order pass LP-checked."""
 
     state: MpcState
     previous: tuple[int, Integers] | None
@@ -75,6 +79,7 @@ class Call:
     t0: float
     deadline: float
     attempts: list[Attempt]
+    reordered: int = 0  # members whose compositions in the planned train order the controller LP-checked
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,11 @@ class Anytime:
             quality = quality.tightened(bound, BoundSource.LP_RELAXATION)
         if cfg.polish_s > 0 and not record:
             polished = Polish(PolishOutcome.SKIPPED, reason="warm-up")
+        elif cfg.polish_s <= 0 and record and cfg.certify and not _certified(quality, cfg.polish_target_gap):
+            # Without the polish the answer is still the ensemble's cheapest LP-checked plan once the certificate
+            # says the first one may be far off (the networks alone: no own plans, no descent, no MILP).
+            res, source, tried = self._members(model, call, res, source, tried, deadline - RESERVE_S)
+            quality = Quality(_objective(res), quality.bound, quality.bound_source)
         elif cfg.polish_s > 0:
             until = min(t0 + cfg.polish_s, deadline)
             longest = min(t0 + max(cfg.polish_s, cfg.polish_max_s), deadline)
@@ -176,17 +186,26 @@ class Anytime:
         each within its share of ``cap_s`` (the polish cap, or POLISH_MAX_S for a plan above the target gap) and
         before ``until``: the plan, its source, the members LP-checked so far, and the descent's (moves kept,
         objective decrease)."""
-        cfg, clock, attempts, candidates = self.config, self.clock, call.attempts, call.candidates
+        cfg, clock, attempts = self.config, self.clock, call.attempts
         scan_until = min(until, clock() + cfg.polish_scan_share * cap_s)
         own = own_plans(self.network, call.state, call.previous) if cfg.own_plans else []
         res, source, _ = self._cheapest(model, own, res, source, scan_until, attempts)
-        members = [Candidate(f"network:{r}", candidates[r]) for r in range(tried, len(candidates))]
-        res, source, scanned = self._cheapest(model, members, res, source, scan_until, attempts)
+        res, source, tried = self._members(model, call, res, source, tried, scan_until)
         # what the shares leave of the cap stays the MILP's, whose dual bound is the only way to a tighter certificate
         rest = max(0.0, 1.0 - cfg.polish_scan_share - cfg.polish_descent_share) * cap_s
         descent_until = min(until - rest, clock() + cfg.polish_descent_share * cap_s)
         res, source, moved = self._descend(model, res, source, descent_until, bound, attempts)
-        return res, source, tried + scanned, moved  # provenance counts every member the LP checked
+        return res, source, tried, moved
+
+    def _members(
+        self, model: HighsModel, call: Call, res: MpcResult, source: str, tried: int, until: float
+    ) -> tuple[MpcResult, str, int]:
+        """The cheapest of ``res`` and the members' plans not yet checked (:func:`member_plans`) until ``until``:
+        the plan, its source, and the members with an LP solved (provenance counts every member the LP checked)."""
+        plans = member_plans(self.network, call.candidates, tried, call.reordered)
+        res, source, checked = self._cheapest(model, plans, res, source, until, call.attempts)
+        ranks = {int(name.removeprefix("network:").removesuffix(PLANNED_ORDER)) for name in checked}
+        return res, source, max([tried, *(r + 1 for r in ranks)])
 
     def _cheapest(
         self,
@@ -196,9 +215,9 @@ class Anytime:
         source: str,
         until: float,
         attempts: list[Attempt],
-    ) -> tuple[MpcResult, str, int]:
+    ) -> tuple[MpcResult, str, list[str]]:
         """The cheapest LP-checked plan of ``res`` and ``plans`` (checked in order on the winner's model, warm, until
-        ``until``), its source (the plan's name when one is cheaper), and how many plans were checked.
+        ``until``), its source (the plan's name when one is cheaper), and the names of the plans checked.
 
         The polish starts from this plan. The members ranked after the winner: the first feasible member's plan is
         not always the ensemble's best (on three late-afternoon states of the anytime benchmark another member's was
@@ -208,7 +227,7 @@ class Anytime:
         saw (in the early morning at half demand every member's plan cost 2.3 times the optimum, issue 30), and
         these few plans must not be crowded out by a member scan that takes its whole share.
         """
-        best, best_source, checked = res, source, 0
+        best, best_source, checked = res, source, []
         fixed = [_integer_values(model, p.integers) for p in plans]  # (columns, values); None: another shape
         lower = np.full(len(plans), -np.inf)  # proven lower bounds on each plan's LP from the LPs solved so far
         for i, plan in enumerate(plans):
@@ -216,7 +235,7 @@ class Anytime:
                 break
             if best.objective is not None and lower[i] >= best.objective:
                 continue  # proven no cheaper: no LP
-            checked += 1
+            checked.append(plan.name)
             other = solve_fixed(model, plan.name, plan.integers, max(until - self.clock(), 1e-3), attempts, self.clock)
             here = fixed[i]
             if not other.status.feasible or other.objective is None or here is None:

@@ -159,10 +159,11 @@ class Controller:
                 )
             return out
 
-        def conclude(source, res, model, tried):
-            """An LP-checked answer: keep its basis (before the relaxation moves it), bound it, polish it."""
+        def conclude(source, res, model, tried, reordered):
+            """An LP-checked answer: keep its basis (before the relaxation moves it), bound it, polish it.
+            ``reordered``: the members whose units in the planned order were LP-checked."""
             basis = _basis_of(model) if cfg.warm_across_requests else None
-            call = Call(state, warm.previous, candidates, t0, deadline, attempts)
+            call = Call(state, warm.previous, candidates, t0, deadline, attempts, reordered)
             done = self.anytime.refine(session, model, call, res, source, tried, record)
             return finish(
                 ControlStatus.OK,
@@ -196,7 +197,7 @@ class Controller:
                 wins = self._solve_batch(session, batch, deadline, attempts, suffix)
                 if wins:
                     rank, res, model = min(wins, key=lambda w: (w[1].objective, w[0]))
-                    return conclude(f"network:{rank}{suffix}", res, model, tried)
+                    return conclude(f"network:{rank}{suffix}", res, model, tried, batch[-1][0] + 1 if suffix else 0)
 
         # --- the fallback ladder
         prev = warm.previous
@@ -218,7 +219,7 @@ class Controller:
                 )
             res = self._attempt(session.model, source, ints, left, attempts)
             if res.status.feasible:
-                return conclude(source, res, session.model, tried)
+                return conclude(source, res, session.model, tried, len(candidates))
         left = min(cfg.milp_s, deadline - clock())
         if left <= 0:
             return finish(

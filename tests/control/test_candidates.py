@@ -8,14 +8,22 @@ import pytest
 from lab.checker import check_window
 from lab.simulation.episode import EpisodeSpec, scenario
 from lab.simulation.plant import Plant
-from service.control.candidates import PREVIOUS, demand_candidates, fewest_units, line_units, own_plans
+from service.control.candidates import (
+    PREVIOUS,
+    demand_candidates,
+    fewest_units,
+    line_units,
+    member_plans,
+    own_plans,
+)
 from service.control.config import ControlConfig
 from service.control.controller import Controller
-from service.control.outcome import FALLBACK, SHIFT, ControlStatus
+from service.control.outcome import FALLBACK, PLANNED_ORDER, SHIFT, ControlStatus
 from service.control.predictor import EmptyEnsemble
 from service.inference.labels import check
 from service.mpc.heuristics import keep_order
 from service.mpc.solve import LpSession
+from service.mpc.state import Integers
 from service.network.demand import DemandScaling
 from tests.conftest import plant_for
 from tests.control.control_support import FixedPredictor
@@ -168,3 +176,21 @@ def test_a_fallback_plan_takes_the_scan_and_the_descent_too(tiny, monkeypatch):
     plan = served.source.split("+")[0].removeprefix(FALLBACK)  # the networks gave no plan: the source says so
     assert served.source.startswith(FALLBACK) and plan in {x.name for x in own_plans(tiny, state, None)} | {"shift"}
     assert check_window(tiny, state, served.result) == []
+
+
+def test_the_members_plans_after_the_winner_are_each_own_plan_then_its_units_in_the_planned_order(tiny):
+    """Own plans from rank ``tried`` on, planned-order variants from rank ``reordered`` on; a variant equal to its
+    member's own plan, or to a plan already listed, is not listed again (its LP would be solved twice)."""
+    planned = keep_order(tiny, H, 2)
+    other = Integers(planned.units, tuple(np.zeros_like(o) for o in planned.order))
+    names = lambda plans: [c.name for c in plans]  # noqa: E731
+    assert names(member_plans(tiny, [planned, other], 0, 0)) == ["network:0", "network:1"]
+    assert names(member_plans(tiny, [planned, other, other], 1, 0)) == ["network:1", "network:1" + PLANNED_ORDER]
+    assert names(member_plans(tiny, [other, keep_order(tiny, H, 3)], 1, 0)) == [
+        "network:0" + PLANNED_ORDER,
+        "network:1",
+    ]
+    assert names(member_plans(tiny, [other, other], 2, 1)) == ["network:1" + PLANNED_ORDER]
+    assert member_plans(tiny, [other, other], 2, 2) == []
+    for plan in member_plans(tiny, [other, keep_order(tiny, H, 3)], 0, 0):
+        assert check(tiny, plan.integers) == []  # every listed plan keeps the integer rules

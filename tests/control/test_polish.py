@@ -10,7 +10,7 @@ import pytest
 from service.control.anytime import RESERVE_S
 from service.control.config import ControlConfig
 from service.control.controller import Controller
-from service.control.outcome import POLISH, RELAXATION, ControlStatus
+from service.control.outcome import PLANNED_ORDER, POLISH, RELAXATION, ControlStatus
 from service.control.polish import BoundSource, PolishOutcome, Quality
 from service.mpc.heuristics import keep_order
 from service.mpc.highs import HighsModel
@@ -18,7 +18,7 @@ from service.mpc.results import MpcResult, SolveStatus
 from service.mpc.solve import LpSession, solve_lp
 from service.mpc.state import Integers
 from tests.conftest import plant_for
-from tests.control.control_support import FixedPredictor
+from tests.control.control_support import HORIZON, FixedPredictor
 
 # own_plans=False throughout: these tests follow the polish from a given network plan, and on the tiny case a
 # demand-built plan (tests/control/test_candidates.py) is often the optimum itself, certified before any polish.
@@ -340,6 +340,30 @@ def test_the_polish_starts_from_the_cheapest_member_within_its_scan_share(tiny, 
         ),
     ).decide(plant_state)
     assert off.source == "network:0" and starts == [pytest.approx(costs[0], rel=1e-9)]
+
+
+def test_with_the_polish_off_an_uncertified_plan_gives_way_to_the_cheapest_members_plan(tiny, plant_state):
+    """The networks alone (polish off, certificate on): a first feasible plan certified above the target gap gives
+    way to the cheapest of the members' plans, a member's units in the planned order among them; nothing but the
+    members' plans is checked. Certified within the target, or without a certificate (the lab's controller, as in
+    the paper), the first feasible member answers."""
+    one = keep_order(tiny, HORIZON, 1)
+    wrong_order = Integers(one.units, tuple(np.zeros_like(o) for o in one.order))
+    costs = {u: solve_lp(tiny, plant_state, keep_order(tiny, HORIZON, u)).objective for u in (1, 2, 3)}
+    assert costs[1] < costs[2] < costs[3] and solve_lp(tiny, plant_state, wrong_order).objective != costs[1]
+    predictor = FixedPredictor(tiny, [])
+    predictor.candidates = [keep_order(tiny, HORIZON, 3), wrong_order, keep_order(tiny, HORIZON, 2)]
+    alone = ControlConfig.offline(certify=True, polish_target_gap=1e-9)
+    res = Controller(tiny, predictor, alone).decide(plant_state)
+    assert res.source == "network:1" + PLANNED_ORDER and res.objective == pytest.approx(costs[1], rel=1e-7)
+    # member 2's LP is not solved: member 1's reduced costs already prove its plan no cheaper
+    assert res.quality.bound <= res.objective and res.networks_tried == 2
+    assert all(a.source.startswith("network:") for a in res.attempts if a.source != RELAXATION)
+    assert res.polish.outcome == PolishOutcome.SKIPPED
+    for cfg in (ControlConfig.offline(), ControlConfig.offline(certify=True, polish_target_gap=0.99)):
+        first = Controller(tiny, predictor, cfg).decide(plant_state)
+        assert first.source == "network:0" and first.objective == pytest.approx(costs[3], rel=1e-7)
+        assert first.networks_tried == 1
 
 
 # ------------------------------------------------------------------------------ the budget set by need
