@@ -12,7 +12,8 @@ states from held-out seeds 9,000,000 on. Per state:
 - the reference: the MILP at mip_rel_gap 1e-4 within ``--reference-limit`` s, with its certified bound (cached in
   ``bench/results/robust-cache/``, keyed by the state's digest);
 - the networks alone: the served configuration with the polish off (the first LP-feasible member, bounded by the
-  LP relaxation);
+  LP relaxation; certified above the target gap, the cheapest of the members' plans, each member's units in the
+  planned train order among them);
 - as served: the configuration the service builds from its settings (:meth:`ControlConfig.from_settings`; the
   environment's ``RESCHED_*`` apply, as in the service).
 

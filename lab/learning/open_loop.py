@@ -4,7 +4,8 @@ Why beside Alg. 2 (:mod:`lab.learning.selection`): Alg. 2 scores a run by its no
 against the linear-index MILP's over a few episodes, and a trajectory that parts from the MILP's can score below
 it. Two 20k-label candidates that it ranked first were worse than the bundle on held-out states. What the service
 answers on a request starts from the ensemble members' LP-checked plans: the cheapest one with the polish on
-(the default), the first feasible one with it off. This ranking scores those plans on the linear index that
+(the default), the first feasible one with it off unless its certificate is above the target gap (then the
+cheapest again). This ranking scores those plans on the linear index that
 the MILP optimises, so a lower score is a better served start.
 
 States are episode starts (:class:`EpisodeSpec`) from their own seed range, ``per_bin`` in each s0 bin, each
@@ -128,8 +129,9 @@ def greedy_order(gaps: np.ndarray, fallback: np.ndarray) -> list[int]:
 
     ``gaps [runs, states]`` is NaN where a run's plan is infeasible, ``fallback [states]`` the fallback's gap.
     Served with the polish on (the default), a state's answer starts from the cheapest LP-checked member (the
-    member scan of :mod:`service.control.anytime`), or the fallback when none is feasible; with it off,
-    from the first feasible member. So the first run is the best alone, and each next one is the one that
+    member scan of :mod:`service.control.anytime`), or the fallback when none is feasible; with it off, the
+    same member scan runs once the certificate leaves the first feasible member's plan above the target gap. So
+    the first run is the best alone, and each next one is the one that
     lowers the cheapest member's mean gap most. Once no run lowers it, the rest follow by their own mean
     (infeasible states at the fallback's gap).
     """
@@ -150,7 +152,8 @@ def cheapest(gaps: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 
 
 def first_feasible(gaps: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """The first feasible member's gap per state (served with the polish off), else the fallback's."""
+    """The first feasible member's gap per state (the paper's ordered ensemble: the lab's controller, polish and
+    certificate off), else the fallback's."""
     feasible = ~np.isnan(gaps)
     first = feasible.argmax(axis=0)
     return np.where(feasible.any(axis=0), gaps[first, np.arange(gaps.shape[1])], fallback)
@@ -173,7 +176,8 @@ def rank(
     progress: bool = True,
 ) -> dict:
     """Runs in greedy order with their open-loop scores (fractions), and each state with its reference and the
-    gaps of the first ``size`` runs' plans: served with the polish off (first feasible) and the cheapest."""
+    gaps of the first ``size`` runs' plans: the first feasible (``served_gap``, the paper's ordered ensemble) and
+    the cheapest."""
     from tqdm import tqdm
 
     net = load_case(case)
