@@ -79,7 +79,7 @@ class Call:
     t0: float
     deadline: float
     attempts: list[Attempt]
-    reordered: int = 0  # members whose compositions in the planned train order the controller LP-checked
+    reordered: int  # members whose compositions in the planned train order the controller LP-checked
 
 
 @dataclass(frozen=True)
