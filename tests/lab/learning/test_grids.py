@@ -4,7 +4,7 @@ import pytest
 
 from lab.learning.train import GRIDS, read_grid
 
-SIZES = {"capacity": 12, "default": 64, "bundle": 16, "full": 8, "tiny": 2, "wide": 16}
+SIZES = {"capacity": 12, "default": 64, "bundle": 16, "full": 8, "light": 4, "tiny": 2, "wide": 16}
 
 
 @pytest.mark.parametrize("name", sorted(SIZES))
