@@ -167,7 +167,8 @@ class Settings(BaseSettings):
         gt=0,
         lt=1,
         description="relative certified gap an answer should reach: one whose first plan is certified above "
-        "it may take the scan, the descent and the polish past the POLISH_S cap, up to POLISH_MAX_S",
+        "it may take the scan, the descent and the polish past the POLISH_S cap, up to POLISH_MAX_S; with "
+        "POLISH_S=0 (and CERTIFY on) it answers with the cheapest of the members' plans instead",
     )
     polish_max_s: float = Field(
         20.0,
