@@ -24,7 +24,7 @@ import numpy as np
 
 from service.control.candidates import Candidate, member_plans, own_plans
 from service.control.config import ControlConfig
-from service.control.outcome import DESCENT, FALLBACK, PLANNED_ORDER, POLISH, RELAXATION, Attempt
+from service.control.outcome import DESCENT, FALLBACK, POLISH, RELAXATION, Attempt
 from service.control.polish import (
     MIN_POLISH_S,
     BoundSource,
@@ -202,10 +202,10 @@ class Anytime:
     ) -> tuple[MpcResult, str, int]:
         """The cheapest of ``res`` and the members' plans not yet checked (:func:`member_plans`) until ``until``:
         the plan, its source, and the members with an LP solved (provenance counts every member the LP checked)."""
-        plans = member_plans(self.network, call.candidates, tried, call.reordered)
-        res, source, checked = self._cheapest(model, plans, res, source, until, call.attempts)
-        ranks = {int(name.removeprefix("network:").removesuffix(PLANNED_ORDER)) for name in checked}
-        return res, source, max([tried, *(r + 1 for r in ranks)])
+        ranked = member_plans(self.network, call.candidates, tried, call.reordered)
+        rank = {c.name: r for r, c in ranked}
+        res, source, checked = self._cheapest(model, [c for _, c in ranked], res, source, until, call.attempts)
+        return res, source, max([tried, *(rank[name] + 1 for name in checked)])
 
     def _cheapest(
         self,

@@ -129,24 +129,33 @@ def own_plans(network: Network, state: MpcState, previous: tuple[int, Integers] 
     return own + demand_candidates(network, state)
 
 
-def member_plans(network: Network, members: list[Integers], tried: int, reordered: int) -> list[Candidate]:
-    """The members' plans a scan checks after the winner, in rank order and distinct: each member's own plan from
-    rank ``tried`` on (``network:<r>``), and each member's compositions in the planned train order from rank
-    ``reordered`` on (``network:<r>+planned_order``), but where that is the member's own plan.
+def in_planned_order(network: Network, members: list[tuple[int, Integers]]) -> list[tuple[int, Integers]]:
+    """Each ``(rank, plan)``'s compositions in the planned train order, leaving out the plans already in it (their
+    LP would be solved twice)."""
+    planned = ((r, with_planned_order(network, plan.units), plan) for r, plan in members)
+    return [(r, p) for r, p, plan in planned if not same_plan(p, plan)]
+
+
+def member_plans(network: Network, members: list[Integers], tried: int, reordered: int) -> list[tuple[int, Candidate]]:
+    """The members' plans a scan checks after the winner, with their ranks, in rank order and distinct: each
+    member's own plan from rank ``tried`` on (``network:<r>``), and each member's compositions in the planned train
+    order from rank ``reordered`` on (``network:<r>+planned_order``), but where that is the member's own plan.
 
     Why the planned order for every member, not only when no member's plan is feasible: a member's units are
     better than its return pattern. On the 48 states of ``bench.robust`` each of the 12 members' units in the
     planned order were feasible, where 40 % of their own plans were not, and never dearer than their own plan by
     more than 0.003 % of the optimum. The cheapest of all 24 was the ensemble's best plan in 15 of the 24 cells
     (mean within 0.5 %, max within 3 %), the first feasible member in 12."""
-    found: list[Candidate] = []
+    planned = dict(in_planned_order(network, list(enumerate(members))[reordered:]))
+    found: list[tuple[int, Candidate]] = []
     for r, plan in enumerate(members):
-        if r >= tried:
-            found.append(Candidate(f"network:{r}", plan))
-        planned = with_planned_order(network, plan.units)
-        if r >= reordered and not same_plan(planned, plan):
-            found.append(Candidate(f"network:{r}{PLANNED_ORDER}", planned))
-    return _distinct(found)
+        for name, p in (
+            (f"network:{r}", plan if r >= tried else None),
+            (f"network:{r}{PLANNED_ORDER}", planned.get(r)),
+        ):
+            if p is not None and not any(same_plan(p, c.integers) for _, c in found):
+                found.append((r, Candidate(name, p)))
+    return found
 
 
 def _distinct(candidates: list[Candidate]) -> list[Candidate]:

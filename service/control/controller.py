@@ -26,7 +26,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 from service.control.anytime import Anytime, Call, solve_fixed
-from service.control.candidates import same_plan, with_planned_order
+from service.control.candidates import in_planned_order
 from service.control.config import ControlConfig
 from service.control.fallback import initial_plan, shifted_plan
 from service.control.outcome import KEEP_ORDER, MILP, PLANNED_ORDER, SHIFT, Attempt, ControlResult, ControlStatus
@@ -182,7 +182,7 @@ class Controller:
         k = max(1, cfg.top_k)
         own = list(enumerate(candidates))
         for suffix in ("", PLANNED_ORDER):
-            plans = own if not suffix else _reordered(self.network, own)
+            plans = own if not suffix else in_planned_order(self.network, own)
             for start in range(0, len(plans), k):
                 if deadline - clock() <= 0:
                     return finish(
@@ -292,13 +292,6 @@ class Controller:
             if res.status.feasible:
                 out.append((rank, res, model))
         return out
-
-
-def _reordered(network: Network, members: list[tuple[int, Integers]]) -> list[tuple[int, Integers]]:
-    """Each member's compositions in the planned train order, leaving out the members already in it (their LP
-    would be solved twice)."""
-    planned = ((r, with_planned_order(network, c.units), c) for r, c in members)
-    return [(r, p) for r, p, c in planned if not same_plan(p, c)]
 
 
 def _basis_of(model: HighsModel):

@@ -183,7 +183,7 @@ def test_the_members_plans_after_the_winner_are_each_own_plan_then_its_units_in_
     member's own plan, or to a plan already listed, is not listed again (its LP would be solved twice)."""
     planned = keep_order(tiny, H, 2)
     other = Integers(planned.units, tuple(np.zeros_like(o) for o in planned.order))
-    names = lambda plans: [c.name for c in plans]  # noqa: E731
+    names = lambda plans: [c.name for _, c in plans]  # noqa: E731
     assert names(member_plans(tiny, [planned, other], 0, 0)) == ["network:0", "network:1"]
     assert names(member_plans(tiny, [planned, other, other], 1, 0)) == ["network:1", "network:1" + PLANNED_ORDER]
     assert names(member_plans(tiny, [other, keep_order(tiny, H, 3)], 1, 0)) == [
@@ -192,5 +192,5 @@ def test_the_members_plans_after_the_winner_are_each_own_plan_then_its_units_in_
     ]
     assert names(member_plans(tiny, [other, other], 2, 1)) == ["network:1" + PLANNED_ORDER]
     assert member_plans(tiny, [other, other], 2, 2) == []
-    for plan in member_plans(tiny, [other, keep_order(tiny, H, 3)], 0, 0):
+    for _, plan in member_plans(tiny, [other, keep_order(tiny, H, 3)], 0, 0):
         assert check(tiny, plan.integers) == []  # every listed plan keeps the integer rules
