@@ -241,7 +241,7 @@ class Provenance(_Out):
         description="network:<rank> (0 = best; network:<rank>+planned_order: that member's compositions in the "
         "planned train order, when no member's own plan was feasible or the scan found them cheapest), a plan the "
         "scan checked beside the "
-        "networks' (demand:leave@<units>, demand:load@<factor>, demand:line, uniform:<units> built from "
+        "networks' (demand:load@<factor>, demand:line, uniform:<units> built from "
         "the state's demand; shift, the stream's previous plan) or "
         "fallback:<rung>, with +descent when the descent improved it and +polish "
         "when the MILP polish did; null without a schedule"

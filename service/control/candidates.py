@@ -27,13 +27,6 @@ from service.network.case import Network
 #: interval, which the index prices below a unit's energy at light demand; above 1 covers transfers and the
 #: Poisson spread of the realised demand the forecast does not show.
 LOAD_FACTORS = (0.75, 1.0, 1.25)
-#: The loads, in units' capacity, a "leave behind" plan lets a run leave on a platform before it takes one more
-#: unit. Why: a unit's energy is worth the waiting of about 12-16 intervals of a full unit's load (docs/model.md
-#: (27)), so at light demand the optimum does not carry everyone; it adds a unit where the queue has grown past
-#: about one or two units' load. On one fresh state of each ``bench.robust`` cell the plan at 1.5 was 0.16 % mean,
-#: 0.98 % max above the cheapest plan found, carrying everyone (``demand:load@1``) 5.0 % and 28.5 % (results log,
-#: 2026-12-24 07:00).
-LEAVE_BEHIND = (1.5, 1.0, 2.0)
 PREVIOUS = "shift"  # the name of the stream's shifted previous plan among them
 
 
@@ -45,11 +38,8 @@ class Candidate:
     integers: Integers
 
 
-def fewest_units(
-    network: Network, state: MpcState, factor: float = 1.0, tail: bool = False, leave: float = 0.0
-) -> tuple[np.ndarray, ...]:
-    """Per line, the fewest units ``[K]`` of each free run that carry ``factor`` times the queue it meets, but
-    ``leave`` units' capacity that may stay on the platform for the next run (:data:`LEAVE_BEHIND`), by a
+def fewest_units(network: Network, state: MpcState, factor: float = 1.0, tail: bool = False) -> tuple[np.ndarray, ...]:
+    """Per line, the fewest units ``[K]`` of each free run that carry ``factor`` times the queue it meets, by a
     queue simulation per platform over the window: each platform starts with what the history services left
     (``waiting + rates[1] * T - boarded``), gains ``rates[p, k] * T`` per interval, and each run boards up to its
     capacity (runs already under way with their history composition). A run's units are the most any of its
@@ -78,8 +68,7 @@ def fewest_units(
             inside = (at <= N - 1) & demand
             want = np.where(inside, queue + rates[np.arange(P), np.minimum(at, N)] * T, 0.0)
             if not tail or (K - f) * pays >= 1.0:
-                need = factor * want.max() / C - leave
-                units[f] = int(np.clip(np.ceil(need - 1e-9), ops.units_min, ops.units_max))
+                units[f] = int(np.clip(np.ceil(factor * want.max() / C - 1e-9), ops.units_min, ops.units_max))
             queue = np.where(inside, want - np.minimum(want, units[f] * C), queue)
         out.append(units)
     return tuple(out)
@@ -109,7 +98,6 @@ def with_planned_order(network: Network, units: tuple[np.ndarray, ...]) -> Integ
 def demand_candidates(network: Network, state: MpcState, uniform: bool = True) -> list[Candidate]:
     """The plans built from ``state``'s forecast, distinct, cheapest to check first:
 
-    - ``demand:leave@x``: per run the fewest units that leave at most ``x`` units' load behind (:data:`LEAVE_BEHIND`);
     - ``demand:load@x``: per run the fewest units that carry ``x`` times its load (:data:`LOAD_FACTORS`);
     - ``demand:line``: one composition per line, the fewest units that carry the line's median run load;
     - ``uniform:u`` (with ``uniform``): ``u`` units on every train, ``u`` over the case's range.
@@ -117,10 +105,7 @@ def demand_candidates(network: Network, state: MpcState, uniform: bool = True) -
     Every plan keeps the integer rules (range, FIFO order); the depot inventory and the timings are the LP's to
     check (a plan of many units can be infeasible where the depot is low)."""
     ops = network.operations
-    found = [
-        Candidate(f"demand:leave@{x:g}", with_planned_order(network, fewest_units(network, state, leave=x)))
-        for x in LEAVE_BEHIND
-    ]
+    found: list[Candidate] = []
     for x in LOAD_FACTORS:
         found.append(Candidate(f"demand:load@{x:g}", with_planned_order(network, fewest_units(network, state, x))))
     found.append(Candidate("demand:line", with_planned_order(network, line_units(network, state))))

@@ -93,23 +93,6 @@ def test_the_fewest_units_follow_the_demand(beijing, beijing_state):
     assert all((a <= b).all() for a, b in zip(low, high))
 
 
-def test_a_plan_that_leaves_some_load_behind_is_cheaper_at_light_demand(beijing):
-    """Early in the morning at half demand carrying everyone costs more energy than the waiting it saves: the
-    plan that leaves up to one and a half units' load behind is cheaper by the LP. Leaving nothing is the plain
-    fewest-units plan, and leaving more than any queue is the fewest units on every run."""
-    state = scaled_state(beijing, 900000, 0.5, 40, s0=34)
-    ops = beijing.operations
-    everyone = fewest_units(beijing, state)
-    assert all((a == b).all() for a, b in zip(fewest_units(beijing, state, leave=0.0), everyone))
-    assert all((u == ops.units_min).all() for u in fewest_units(beijing, state, leave=1e6))
-    plans = {c.name: c.integers for c in demand_candidates(beijing, state)}
-    session = LpSession(beijing, state)
-    carried, left = (session.solve(plans[name]) for name in ("demand:load@1", "demand:leave@1.5"))
-    assert carried.status.feasible and left.status.feasible
-    assert left.objective < carried.objective * 0.99
-    assert sum(int(u.sum()) for u in plans["demand:leave@1.5"].units) < sum(int(u.sum()) for u in everyone)
-
-
 def test_the_shifted_previous_plan_is_checked_only_for_the_next_state_or_the_same(tiny, plant_state):
     prev = demand_candidates(tiny, plant_state)[0].integers
     names = lambda previous: [c.name for c in own_plans(tiny, plant_state, previous)]  # noqa: E731

@@ -77,7 +77,7 @@ OUTCOMES = {
     "error",
 }
 STAGES = {"queue", "convert", "validate", "assemble", "reduce", "infer", "solve", "persist", "total"}
-PLAN = r"demand:((leave|load)@[\d.]+|line)|uniform:\d+"  # the demand-built plans (service.control.candidates)
+PLAN = r"demand:(load@[\d.]+|line)|uniform:\d+"  # the demand-built plans (service.control.candidates)
 SOURCE = re.compile(
     rf"^(network:\d+|{PLAN}|shift|fallback:(shift|keep_order|{PLAN}))(\+descent)?(\+polish)?$|^fallback:milp$"
 )
