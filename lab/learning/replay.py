@@ -8,8 +8,9 @@ states back. Each rebuilt state's full vector is checked against the stored one,
 that differs, so it never hands out other states than the stored ones. In a sample of 36 episodes of the format-3
 datasets (six of each), 33 came back whole and 3 stopped at steps 6, 7 and 29. The stored MILP answers there are
 not their fixed LP's to the solver's tolerances: twice the fixed LP is 0.007-0.008 above the MILP's objective (so
-its times, and the next state, differ slightly), once the fixed LP calls the MILP's integers infeasible. A step the MILP did not answer has no labels (-1), so there is no decision to replay: the replay stops with that
-step's state. Datasets made by earlier code (formats 1 and 2) do not replay: their first state already differs.
+its times, and the next state, differ slightly), once the fixed LP calls the MILP's integers infeasible. A step
+the MILP did not answer has no labels (-1), so there is no decision to replay: the replay stops with that step's
+state. Datasets made by earlier code (formats 1 and 2) do not replay: their first state already differs.
 """
 
 from __future__ import annotations
