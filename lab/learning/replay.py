@@ -62,9 +62,16 @@ class _Stop(Exception):
 def replay(directory: Path, seed: int) -> Replayed:
     """The states of episode ``seed`` of the dataset in ``directory``, as far as they replay."""
     settings = settings_of(directory)
-    with np.load(directory / shard_name(seed)) as z:
-        labels, full = z["labels"].astype(int), z["full"]
     net = load_case(settings.case)
+    if json.loads((directory / "dataset.json").read_text()).get("case_digest") != net.digest:
+        raise DataError(f"{directory}: made for another version of the case {settings.case!r}")
+    shard = directory / shard_name(seed)
+    if not shard.exists():
+        raise DataError(f"{directory}: no episode {seed} ({shard.name})")
+    with np.load(shard) as z:
+        if "full" not in z.files:
+            return Replayed([], "the episode stored no step")
+        labels, full = z["labels"].astype(int), z["full"]
     scaling = draw_scaling(net, seed, settings.demand_low, settings.demand_high, settings.demand, settings.demand_step)
     states: list[MpcState] = []
 

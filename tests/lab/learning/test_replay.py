@@ -43,9 +43,11 @@ def test_the_replay_ends_with_the_first_step_the_milp_did_not_answer(tmp_path):
         assert [s.s0 for s in back.states] == list(z["s0"][:4]) and back.stopped == "step 3 has no labels"
 
 
-def test_a_dataset_made_by_earlier_code_is_an_error():
+def test_a_dataset_made_by_earlier_code_or_a_missing_episode_is_an_error():
     with pytest.raises(DataError, match="made by earlier code"):
         replay(DATASETS / "beijing-tl10", 1004)
+    with pytest.raises(DataError, match="no episode 3199999"):
+        replay(DATASETS / "beijing-light", 3199999)
 
 
 def test_the_replay_stops_where_the_labels_no_longer_give_the_stored_states(tmp_path):
