@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lab.learning.dataset import ADDED_SETTINGS, FORMAT, DataSettings, shard_name
+from lab.learning.dataset import ADDED_SETTINGS, FORMAT, MANIFEST, DataSettings, shard_name
 from lab.simulation.episode import EpisodeSpec, StepOutcome, episode
 from service.errors import DataError
 from service.inference.labels import decode
@@ -46,9 +46,17 @@ class Replayed:
 def settings_of(directory: Path) -> DataSettings:
     """The settings a dataset of this code's format was generated with (its manifest, with the defaults of the
     settings added since)."""
-    manifest = json.loads((directory / "dataset.json").read_text())
+    return _settings(directory, _manifest(directory))
+
+
+def _manifest(directory: Path) -> dict:
+    manifest = json.loads((directory / MANIFEST).read_text())
     if manifest.get("format") != FORMAT:
         raise DataError(f"{directory}: format {manifest.get('format')}, made by earlier code: its states do not replay")
+    return manifest
+
+
+def _settings(directory: Path, manifest: dict) -> DataSettings:
     try:
         return DataSettings(**(ADDED_SETTINGS | manifest["settings"]))
     except TypeError as e:
@@ -61,9 +69,10 @@ class _Stop(Exception):
 
 def replay(directory: Path, seed: int) -> Replayed:
     """The states of episode ``seed`` of the dataset in ``directory``, as far as they replay."""
-    settings = settings_of(directory)
+    manifest = _manifest(directory)
+    settings = _settings(directory, manifest)
     net = load_case(settings.case)
-    if json.loads((directory / "dataset.json").read_text()).get("case_digest") != net.digest:
+    if manifest.get("case_digest") != net.digest:
         raise DataError(f"{directory}: made for another version of the case {settings.case!r}")
     shard = directory / shard_name(seed)
     if not shard.exists():

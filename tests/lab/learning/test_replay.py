@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lab.learning.dataset import shard_name
+from lab.learning.dataset import MANIFEST, shard_name
 from lab.learning.replay import replay, settings_of
 from service.errors import DataError
 from service.inference.reduction import state_vector
@@ -63,7 +63,7 @@ def test_the_replay_stops_where_the_labels_no_longer_give_the_stored_states(tmp_
 
 def _copy(directory: Path, seed: int, to: Path) -> np.ndarray:
     """The episode's manifest into ``to``; its labels, to change and :func:`_write`."""
-    shutil.copy(directory / "dataset.json", to)
+    shutil.copy(directory / MANIFEST, to)
     shutil.copy(directory / shard_name(seed), to / shard_name(seed))
     with np.load(directory / shard_name(seed)) as z:
         return z["labels"].copy()
