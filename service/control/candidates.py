@@ -149,13 +149,12 @@ def member_plans(network: Network, members: list[Integers], tried: int, reordere
     planned = dict(in_planned_order(network, list(enumerate(members))[reordered:]))
     found: list[tuple[int, Candidate]] = []
     for r, plan in enumerate(members):
-        for name, p in (
-            (f"network:{r}", plan if r >= tried else None),
-            (f"network:{r}{PLANNED_ORDER}", planned.get(r)),
-        ):
-            if p is not None and not any(same_plan(p, c.integers) for _, c in found):
-                found.append((r, Candidate(name, p)))
-    return found
+        if r >= tried:
+            found.append((r, Candidate(f"network:{r}", plan)))
+        if r in planned:
+            found.append((r, Candidate(f"network:{r}{PLANNED_ORDER}", planned[r])))
+    rank = {c.name: r for r, c in found}
+    return [(rank[c.name], c) for c in _distinct([c for _, c in found])]
 
 
 def _distinct(candidates: list[Candidate]) -> list[Candidate]:
